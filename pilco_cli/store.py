@@ -43,7 +43,7 @@ import os
 import re
 import shutil
 import time
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any, NamedTuple
@@ -89,6 +89,7 @@ class RunDirectory:
     def __init__(self, path: Path) -> None:
         self.path = Path(path)
         self._lock_file: Any = None
+        self._snapshot: h5py.File | None = None
 
     # ---- creating and opening -------------------------------------------------------------
 
@@ -188,6 +189,19 @@ class RunDirectory:
         return f"RunDirectory({str(self.path)!r})"
 
     # ---- reading ----------------------------------------------------------------------------
+
+    @contextlib.contextmanager
+    def snapshot(self) -> Iterator[RunDirectory]:
+        """Within ``with run.snapshot():`` all reads see the same committed state of the file.
+
+        (Outside, each read opens the file anew and may see a newer state than the read before.)
+        """
+        with h5py.File(self.path / RUN_FILE, "r") as handle:
+            self._snapshot = handle
+            try:
+                yield self
+            finally:
+                self._snapshot = None
 
     def task_yaml(self) -> str:
         """The task file text exactly as given to ``create``."""
@@ -323,7 +337,9 @@ class RunDirectory:
 
     # ---- internals --------------------------------------------------------------------------
 
-    def _read(self) -> h5py.File:
+    def _read(self) -> contextlib.AbstractContextManager[h5py.File]:
+        if self._snapshot is not None:
+            return contextlib.nullcontext(self._snapshot)
         return h5py.File(self.path / RUN_FILE, "r")
 
     def _complete_group(self, handle: h5py.File, path: str) -> h5py.Group:
@@ -464,10 +480,12 @@ def _stored_rollout(index: int, group: h5py.Group) -> StoredRollout:
 
 def _check_tree(tree: Mapping[str, Any]) -> None:
     for name, value in tree.items():
-        if not isinstance(name, str) or not name or "/" in name or name in (".", ".."):
+        if not isinstance(name, str) or not name or "/" in name or "\x00" in name or name == ".":
             raise ValueError(f"invalid group member name {name!r}")
         if isinstance(value, Mapping):
             _check_tree(value)
+        elif isinstance(value, str) and "\x00" in value:
+            raise ValueError(f"cannot store {name!r}: HDF5 strings end at a NUL character")
         elif value is None or np.asarray(value).dtype == object:
             raise ValueError(f"cannot store {name!r} = {value!r} (not an array, number or string)")
 
