@@ -61,8 +61,8 @@ LOCK_FILE = "run.lock"
 TEMP_SUFFIX = ".tmp"
 ROOT_ATTRIBUTES = ("pilco_version", "task", "seed", "created", "layout_version")
 COMPLETE = "complete"
-LOCK_PATIENCE_S = 0.5
-_STAGING = re.compile(r"^\.(?P<name>.+)\.creating-(?P<pid>\d+)$")
+LOCK_PATIENCE_S = 0.2
+_STAGING = re.compile(r"^\..+\.creating-\d+$")
 
 
 class StoredRollout(NamedTuple):
@@ -110,11 +110,18 @@ class RunDirectory:
         else:
             final = Path(path)
         final = final.absolute()
-        final.parent.mkdir(parents=True, exist_ok=True)
-        _remove_stale_staging(final.parent)
         staging = final.parent / f".{final.name}.creating-{os.getpid()}"
-        shutil.rmtree(staging, ignore_errors=True)  # ours by pid, so left by a dead process
-        staging.mkdir()
+        try:
+            final.parent.mkdir(parents=True, exist_ok=True)
+            _remove_stale_staging(final.parent)
+            shutil.rmtree(staging, ignore_errors=True)  # ours by pid, so left by a dead process
+            staging.mkdir()
+        except OSError as error:
+            raise PilcoUserError(
+                f"cannot create a run directory here ({error.strerror})",
+                str(final),
+                "choose a writable location for the run",
+            ) from None
         run = cls(staging)
         try:
             run._acquire_lock()
@@ -281,7 +288,7 @@ class RunDirectory:
                         f"from the stored ones (D={previous['states'].shape[1]}, "
                         f"F={previous['actions'].shape[1]})"
                     )
-            index = max((int(name) for name in container), default=-1) + 1
+            index = max((int(name) for name in container if name.isdigit()), default=-1) + 1
             group = container.create_group(group_name(index))
             group.attrs[COMPLETE] = False
             for name, values in (("states", states), ("observed", observed), ("actions", actions)):

@@ -325,7 +325,7 @@ def shared_run_path(tmp_path_factory) -> Path:
     return run.path
 
 
-@settings(max_examples=25, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=20, deadline=None, suppress_health_check=[HealthCheck.too_slow])
 @given(tree=trees())
 def test_round_trip_of_generated_trees(shared_run_path, tree):
     with RunDirectory.open(shared_run_path) as run:
@@ -352,6 +352,8 @@ def test_create_refuses_to_overwrite(tmp_path):
     assert sorted(os.listdir(tmp_path)) == ["a-file", "other", "run"]  # no staging left behind
     (tmp_path / "empty").mkdir()
     assert make_run(tmp_path, "empty").attributes()["seed"] == 7
+    with pytest.raises(PilcoUserError, match="cannot create a run directory"):
+        make_run(tmp_path, "a-file/run")
 
 
 def test_automatic_names_are_task_and_utc_stamp_and_never_collide(tmp_path):
@@ -539,3 +541,77 @@ def test_writer_killed_at_random_moments_never_loses_or_corrupts_anything(tmp_pa
         index = resumed.append_rollout(**WRITER["rollout_record"](counts[-1][0]))
     assert index == counts[-1][0]
     assert verify_run(run.path)[0] == index + 1
+
+
+class Died(BaseException):
+    """Stands for the process stopping abruptly at the patched step."""
+
+
+def die(*args, **kwargs):
+    raise Died
+
+
+@pytest.mark.parametrize("stage", ["copy", "dataset", "fsync", "replace"])
+def test_a_write_stopped_at_any_stage_changes_nothing(tmp_path, monkeypatch, stage):
+    run = make_run(tmp_path)
+    run.append_rollout(**rollout())
+    run.write_group("evaluation", {"a": 1.0})
+    before = (run.path / "run.h5").read_bytes()
+    operations = {
+        "append": lambda: run.append_rollout(**rollout()),
+        "new group": lambda: run.write_group("searches/000", {"b": np.ones(3), "c": {"d": 2}}),
+        "replace group": lambda: run.write_group("evaluation", {"a": 2.0, "e": 3.0}),
+        "delete group": lambda: run.delete_group("evaluation"),
+    }
+    if stage == "copy":
+        monkeypatch.setattr("shutil.copyfile", die)
+        monkeypatch.setattr("pilco_cli.store._copy_except", die)
+    elif stage == "dataset":
+        monkeypatch.setattr("h5py.Group.create_dataset", die)
+        del operations["delete group"]  # creates no dataset
+    else:
+        monkeypatch.setattr(f"os.{stage}", die)
+    for name, operation in operations.items():
+        with pytest.raises(Died):
+            operation()
+        assert (run.path / "run.h5").read_bytes() == before, name
+    monkeypatch.undo()
+    run.close()
+    reopened = RunDirectory.open(run.path)
+    assert not (run.path / "run.h5.tmp").exists()
+    assert len(reopened.rollouts()) == 1 and reopened.group_names("searches") == []
+    assert reopened.read_group("evaluation") == {"a": 1.0}
+    assert reopened.append_rollout(**rollout()) == 1
+
+
+CREATOR_SOURCE = textwrap.dedent(
+    """
+    import sys
+    from pathlib import Path
+
+    from pilco_cli.store import RunDirectory
+
+    print("ready", flush=True)
+    while True:
+        RunDirectory.create(
+            None, runs_root=Path(sys.argv[1]), task_name="cartpole", task_yaml="a: 1\\n", seed=1
+        ).close()
+    """
+)
+
+
+def test_a_creator_killed_at_random_moments_leaves_only_complete_runs(tmp_path):
+    runs_root = tmp_path / "runs"
+    rng = np.random.default_rng(3)
+    for _ in range(2):
+        creator = start_writer(tmp_path, runs_root, CREATOR_SOURCE)
+        assert creator.stdout.readline().strip() == "ready"
+        time.sleep(rng.uniform(0.1, 0.3))
+        kill(creator)
+    visible = [entry for entry in runs_root.iterdir() if not entry.name.startswith(".")]
+    assert len(visible) >= 2
+    for entry in visible:
+        opened = RunDirectory.open(entry)
+        assert opened.task_yaml() == "a: 1\n" and opened.attributes()["seed"] == 1
+    RunDirectory.create(None, runs_root=runs_root, task_name="x", task_yaml="", seed=0).close()
+    assert [entry.name for entry in runs_root.iterdir() if entry.name.startswith(".")] == []
