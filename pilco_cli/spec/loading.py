@@ -1,0 +1,222 @@
+"""Reading and writing task files: YAML in, a validated :class:`Task` out, one-line errors.
+
+Every bad input (missing file, YAML syntax, unknown key, wrong type, bad value, inconsistent
+fields) raises :class:`pilco_cli.errors.PilcoUserError` whose single line names the file, the
+dotted path of the field (``cost.width``) or the line and column, the reason and the fix.
+"""
+
+from __future__ import annotations
+
+import difflib
+import re
+import typing
+from collections.abc import Mapping
+from pathlib import Path
+from typing import Any
+
+import yaml
+from pydantic import ValidationError
+
+from pilco_cli.errors import PilcoUserError
+from pilco_cli.spec._base import FieldError
+from pilco_cli.spec._introspect import (
+    annotation_at,
+    field_at,
+    field_unit,
+    model_at,
+    union_member,
+    union_members,
+)
+from pilco_cli.spec.task import Task
+
+_YAML_FLOAT = re.compile(
+    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
+    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
+    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
+    |[-+]?\.(?:inf|Inf|INF)
+    |\.(?:nan|NaN|NAN))$""",
+    re.VERBOSE,
+)
+
+
+class _TaskLoader(yaml.SafeLoader):
+    """Safe YAML loader that reads ``1e-4`` as a number and rejects duplicate keys."""
+
+    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
+        seen: set[Any] = set()
+        for key_node, _ in node.value:
+            key = self.construct_object(key_node, deep=True)
+            if isinstance(key, typing.Hashable) and key in seen:
+                raise yaml.constructor.ConstructorError(
+                    None, None, f"duplicate key '{key}'", key_node.start_mark
+                )
+            if isinstance(key, typing.Hashable):
+                seen.add(key)
+        return super().construct_mapping(node, deep=deep)
+
+
+_TaskLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML_FLOAT, list("-+0123456789."))
+
+
+def load_task(path: str | Path) -> Task:
+    """Read, parse and validate the task file at ``path``."""
+    source = str(path)
+    try:
+        text = Path(path).read_text(encoding="utf-8")
+    except FileNotFoundError:
+        raise PilcoUserError("task file not found", source, "check the path") from None
+    except IsADirectoryError:
+        raise PilcoUserError("is a directory, not a task file", source) from None
+    except UnicodeDecodeError as error:
+        raise PilcoUserError(
+            f"not UTF-8 text (byte {error.start})", source, "save the file as UTF-8"
+        ) from None
+    except OSError as error:
+        raise PilcoUserError(f"cannot read: {error.strerror}", source) from None
+    return parse_task(text, source)
+
+
+def parse_task(text: str, source: str = "<text>") -> Task:
+    """Parse YAML ``text`` (named ``source`` in errors) and validate it as a task."""
+    try:
+        data = yaml.load(text, Loader=_TaskLoader)  # a SafeLoader subclass
+    except yaml.MarkedYAMLError as error:
+        mark = error.problem_mark or error.context_mark
+        where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
+        problem = error.problem or error.context or "invalid YAML"
+        fix = "keep one of them" if "duplicate" in problem else "check indentation, quotes, ':'"
+        raise PilcoUserError(f"YAML syntax error: {problem}", where, fix) from None
+    except yaml.YAMLError as error:
+        raise PilcoUserError(f"YAML syntax error: {error}", source) from None
+    if data is None:
+        raise PilcoUserError("the task file is empty", source, "see docs/task-reference.md")
+    return task_from_data(data, source)
+
+
+def task_from_data(data: Any, source: str = "<data>") -> Task:
+    """Validate already-parsed task data (nested dicts and lists) into a :class:`Task`."""
+    try:
+        return Task.model_validate(data)
+    except ValidationError as error:
+        raise _user_error(error, data, source) from None
+    except RecursionError:
+        raise PilcoUserError("the task nests too deeply (a recursive alias?)", source) from None
+
+
+def dump_task(task: Task) -> str:
+    """The resolved task (every default filled in) as YAML that :func:`parse_task` reads back."""
+    header = f"# Task '{task.name}', resolved: every default is written out.\n"
+    body = yaml.safe_dump(
+        task.model_dump(mode="json"), sort_keys=False, default_flow_style=None, width=100
+    )
+    return header + body
+
+
+# --- Translation of pydantic errors into one line ----------------------------------------
+
+_TYPE_NAMES = {
+    "float_type": "a number",
+    "int_type": "an integer",
+    "int_from_float": "an integer",
+    "string_type": "a string",
+    "tuple_type": "a list",
+    "list_type": "a list",
+    "dict_type": "a mapping of keys to values",
+    "model_type": "a mapping of keys to values",
+    "model_attributes_type": "a mapping of keys to values",
+}
+
+
+# Filled in from the system kind before validation: missing only when the system is invalid.
+_SYSTEM_DEFAULTED = {"measurement_noise", "cost.target", "model.learned_state"}
+
+
+def _user_error(error: ValidationError, data: Any, source: str) -> PilcoUserError:
+    described = [(detail["type"], *_describe(detail, data)) for detail in error.errors()]
+    problems = [
+        (field, reason, fix)
+        for kind, field, reason, fix in described
+        if not (kind == "missing" and field in _SYSTEM_DEFAULTED)
+    ] or [described[0][1:]]
+    field, reason, fix = problems[0]
+    if len(problems) > 1:
+        more = len(problems) - 1
+        fix = f"{fix}; " if fix else ""
+        fix += f"{more} more problem{'s' if more > 1 else ''} after this one"
+    return PilcoUserError(reason, f"{source}: {field or '(top level)'}", fix)
+
+
+def _describe(detail: Mapping[str, Any], data: Any) -> tuple[str, str, str | None]:
+    """Dotted field path, reason and fix of one pydantic error."""
+    loc = tuple(detail["loc"])
+    kind, value = detail["type"], detail.get("input")
+    path = _file_path(loc, data, keep_last=kind == "missing")
+    context = detail.get("ctx") or {}
+    cross_field = context.get("error")
+    if isinstance(cross_field, FieldError):
+        field = ".".join(part for part in (path, cross_field.field) if part)
+        return field, cross_field.reason, cross_field.fix
+    if kind == "missing":
+        description = _field_description(loc)
+        fix = f"add it ({description})" if description else "add it"
+        return path, "required key is missing", fix
+    if kind == "extra_forbidden":
+        allowed = _allowed_keys(loc[:-1])
+        key = str(loc[-1])
+        close = difflib.get_close_matches(key, allowed, n=1)
+        hint = f"did you mean '{close[0]}'? " if close else ""
+        return path, f"unknown key '{key}'", f"{hint}allowed keys: {', '.join(allowed)}"
+    if kind in ("union_tag_invalid", "union_tag_not_found"):
+        tags = ", ".join(map(str, union_members(annotation_at(Task, loc))))
+        got = f"unknown kind {_short(context['tag'])}" if "tag" in context else "kind is missing"
+        return f"{path}.kind" if path else "kind", got, f"set kind to one of: {tags}"
+    if kind == "string_pattern_mismatch":
+        reason = "must start with a letter or digit and hold only letters, digits, '_-.'"
+        return path, f"{reason}, got {_short(value)}", None
+    if kind in _TYPE_NAMES:
+        return path, f"must be {_TYPE_NAMES[kind]}, got {_short(value)}", None
+    message = str(detail["msg"]).replace("Input should be", "must be")
+    message = message.replace("Value error, ", "")
+    return path, f"{message[:1].lower()}{message[1:]}, got {_short(value)}", None
+
+
+def _file_path(loc: tuple[Any, ...], data: Any, keep_last: bool) -> str:
+    """Dotted path of ``loc`` in the file, without the union tags pydantic inserts."""
+    parts: list[str] = []
+    node: Any = data
+    for position, key in enumerate(loc):
+        last = position == len(loc) - 1
+        if isinstance(node, Mapping) and key in node:
+            parts.append(str(key))
+            node = node[key]
+        elif isinstance(node, list) and isinstance(key, int) and 0 <= key < len(node):
+            parts.append(str(key))
+            node = node[key]
+        elif (last and keep_last) or not _is_union_tag(loc[:position], key):
+            parts.append(str(key))
+            node = None
+    return ".".join(parts)
+
+
+def _is_union_tag(parent: tuple[Any, ...], key: Any) -> bool:
+    return union_member(annotation_at(Task, parent), key) is not None
+
+
+def _allowed_keys(loc: tuple[Any, ...]) -> list[str]:
+    model = model_at(Task, loc)
+    return list(model.model_fields) if model else []
+
+
+def _field_description(loc: tuple[Any, ...]) -> str | None:
+    field = field_at(Task, loc)
+    if field is None or not field.description:
+        return None
+    text = re.split(r"[.;] (?=[A-Z])|; ", field.description)[0].rstrip(".")
+    text = text[:1].lower() + text[1:]
+    unit = field_unit(field)
+    return f"{text}, in {unit}" if unit else text
+
+
+def _short(value: Any) -> str:
+    text = repr(value)
+    return text if len(text) <= 40 else text[:37] + "..."

@@ -1,0 +1,332 @@
+"""The sections of a task file other than the system: control, start state, cost, horizon,
+policy, random rollouts, GP model, optimiser and evaluation.
+
+Each section validates what it can on its own; checks that need the system's state dimension or
+``dt`` are made by :class:`pilco_cli.spec.task.Task`.
+"""
+
+from __future__ import annotations
+
+import itertools
+from typing import Annotated, Any, Literal
+
+import numpy as np
+from pydantic import Field, model_serializer, model_validator
+
+from pilco_cli.spec._base import (
+    FieldError,
+    NonNegativeInteger,
+    Number,
+    PositiveInteger,
+    PositiveNumber,
+    SpecModel,
+    Text,
+    spec_field,
+)
+
+SYMMETRY_TOLERANCE = 1e-12  # relative to the largest entry of the covariance
+
+
+class ControlSpec(SpecModel):
+    """How control decisions reach the system (report eq. 3.9 squashing, eq. 3.39 hold)."""
+
+    hold: Literal["zero_order", "first_order"] = spec_field(
+        "zero_order",
+        description="Continuous-time control signal between decisions: 'zero_order' holds "
+        "u_t for dt; 'first_order' interpolates linearly from u_{t-1} to u_t (eq. 3.39).",
+    )
+    u_max: tuple[PositiveNumber, ...] = spec_field(
+        description="Control limit per actuator, actions lie in [-u_max, u_max] (sine "
+        "squashing, eq. 3.9); one entry per actuator in the system's actuator order "
+        "(unicycle: turntable, wheel; pendubot 'both': inner, outer).",
+        unit="N or N m",
+        min_length=1,
+    )
+
+
+class CovarianceSpec(SpecModel):
+    """A covariance matrix written as ``{diagonal: [...]}`` or ``{full: [[...], ...]}``."""
+
+    diagonal: tuple[PositiveNumber, ...] | None = spec_field(
+        None,
+        description="Variances of a diagonal covariance (give this or 'full').",
+        unit="state unit^2",
+    )
+    full: tuple[tuple[Number, ...], ...] | None = spec_field(
+        None,
+        description="Full covariance matrix, rows of the same length, symmetric positive "
+        "definite (give this or 'diagonal').",
+        unit="state unit^2",
+    )
+
+    @model_validator(mode="after")
+    def _one_form_symmetric_positive_definite(self) -> CovarianceSpec:
+        if (self.diagonal is None) == (self.full is None):
+            raise FieldError("", "give exactly one of 'diagonal' or 'full'")
+        if self.full is not None:
+            rows = self.full
+            if any(len(row) != len(rows) for row in rows):
+                raise FieldError("full", f"must be a square matrix ({len(rows)} rows)")
+            matrix = np.array(rows, dtype=float)
+            scale = float(np.max(np.abs(matrix))) if matrix.size else 0.0
+            if not np.allclose(matrix, matrix.T, rtol=0.0, atol=SYMMETRY_TOLERANCE * scale):
+                raise FieldError("full", "is not symmetric")
+            try:
+                np.linalg.cholesky(matrix)
+            except np.linalg.LinAlgError:
+                raise FieldError("full", "is not positive definite") from None
+        return self
+
+    @property
+    def dim(self) -> int:
+        """Number of rows (the dimension of the distribution)."""
+        return len(self.diagonal if self.diagonal is not None else self.full or ())
+
+    def matrix(self) -> np.ndarray:
+        """The covariance as a (dim, dim) float64 array."""
+        if self.diagonal is not None:
+            return np.diag(np.array(self.diagonal, dtype=float))
+        return np.array(self.full, dtype=float)
+
+    @model_serializer(mode="wrap")
+    def _only_the_given_form(self, handler: Any) -> dict[str, Any]:
+        return {key: value for key, value in handler(self).items() if value is not None}
+
+
+class InitialStateSpec(SpecModel):
+    """Gaussian distribution p(x_0) = N(mean, covariance) of the start state (Algorithm 2)."""
+
+    mean: tuple[Number, ...] = spec_field(
+        description="Mean mu_0 of the start state, one entry per state in the system's order.",
+        unit="state units (m, m/s, rad, rad/s)",
+    )
+    covariance: CovarianceSpec = spec_field(
+        description="Covariance Sigma_0 of the start state, symmetric positive definite.",
+        unit="state unit^2",
+    )
+
+
+class _CostFields(SpecModel):
+    kind: Literal["saturating", "quadratic"] = spec_field(description="Cost kind.")
+    width: PositiveNumber = spec_field(
+        description="Width 1/a of the cost on the distance d of the system's tip (or, for the "
+        "unicycle, of its top) from the target; T^-1 = a^2 C^T C (eqs. 3.18-3.19, 3.28).",
+        unit="m",
+    )
+    exploration: Number = spec_field(
+        0.0,
+        description="Exploration parameter b of the objective E[c] + b std[c] (eq. 3.25); b < 0 "
+        "rewards uncertainty in the cost.",
+    )
+    target: tuple[Number | None, ...] = spec_field(
+        description="Target state in the system's own coordinates, null for 'don't care' "
+        "entries. Default: the upright target of the report's tables C.1-C.4.",
+        unit="state units",
+    )
+
+
+class SaturatingCost(_CostFields):
+    """Saturating immediate cost c = 1 - exp(-a^2 d^2 / 2) (report eq. 3.18)."""
+
+    kind: Literal["saturating"] = spec_field(description="Cost kind.")
+
+
+class QuadraticCost(_CostFields):
+    """Quadratic immediate cost c = a^2 d^2 (report eq. 3.28)."""
+
+    kind: Literal["quadratic"] = spec_field(description="Cost kind.")
+
+
+CostSpec = Annotated[SaturatingCost | QuadraticCost, Field(discriminator="kind")]
+
+
+class HorizonSpec(SpecModel):
+    """Prediction horizon T and its growth heuristic (Algorithm 2, lines 2 and 8-9)."""
+
+    initial: PositiveNumber = spec_field(
+        description="Initial prediction horizon T_init, a whole number of time steps.", unit="s"
+    )
+    max: PositiveNumber = spec_field(
+        description="Maximum prediction horizon T_max >= T_init, a whole number of time steps.",
+        unit="s",
+    )
+    growth: Annotated[Number, Field(ge=1.0)] = spec_field(
+        1.25,
+        description="Factor applied to T when the predicted cost at T is below grow_below "
+        "(line 9); the grown horizon is rounded up to whole steps and capped at max.",
+    )
+    grow_below: PositiveNumber = spec_field(
+        0.2, description="Expected immediate cost at the horizon below which T grows (line 8)."
+    )
+
+
+class RbfPolicy(SpecModel):
+    """RBF network squashed through the sine (report eq. 3.10)."""
+
+    kind: Literal["rbf"] = spec_field(description="Policy kind.")
+    basis_functions: PositiveInteger = spec_field(
+        description="Number N of Gaussian basis functions (pseudo-training points)."
+    )
+    signal_std: PositiveNumber | None = spec_field(
+        None,
+        description="Fixed signal standard deviation of the preliminary policy; null: learned "
+        "with the other policy parameters (section 3.5.1).",
+    )
+    noise_std: PositiveNumber | None = spec_field(
+        None,
+        description="Fixed noise standard deviation sigma_pi of the pseudo-targets; null: "
+        "learned with the other policy parameters (section 3.5.1).",
+    )
+
+
+class LinearPolicy(SpecModel):
+    """Linear policy Psi x + nu squashed through the sine (report eq. 3.9)."""
+
+    kind: Literal["linear"] = spec_field(description="Policy kind.")
+
+
+PolicySpec = Annotated[RbfPolicy | LinearPolicy, Field(discriminator="kind")]
+
+
+class RandomRolloutsSpec(SpecModel):
+    """Initial experience: rollouts with actions uniform in [-u_max, u_max] (Algorithm 2 line 3)."""
+
+    count: PositiveInteger = spec_field(1, description="Number J of random rollouts.")
+    duration: PositiveNumber = spec_field(
+        description="Length of each random rollout (shorter if an abort limit is hit), a whole "
+        "number of time steps.",
+        unit="s",
+    )
+
+
+class SparseSpec(SpecModel):
+    """When and how the dynamics GP switches to the sparse approximation (section 3.8.1)."""
+
+    inducing_points: PositiveInteger = spec_field(
+        250, description="Number of inducing (pseudo-) inputs of the sparse GP."
+    )
+    threshold: PositiveInteger = spec_field(
+        250,
+        description="Training-set size above which the sparse GP is used (section 3.8.1: 250); "
+        "at least inducing_points.",
+    )
+
+    @model_validator(mode="after")
+    def _fewer_inducing_points_than_data(self) -> SparseSpec:
+        if self.inducing_points > self.threshold:
+            raise FieldError(
+                "inducing_points",
+                f"{self.inducing_points} exceeds threshold ({self.threshold}): the sparse GP "
+                "would have more inducing points than data points",
+            )
+        return self
+
+
+class ModelSpec(SpecModel):
+    """Settings of the GP dynamics model (sections 2.2.4 and 3.3)."""
+
+    learned_state: tuple[Text, ...] = spec_field(
+        description="Names of the state entries the GP models and the policy sees, in the "
+        "system's order. Default: all (the unicycle drops x and y: the report's 10-D state).",
+        min_length=1,
+    )
+    noise_std_floor: PositiveNumber = spec_field(
+        1e-4,
+        description="Lower bound on each GP's noise standard deviation.",
+        unit="state units",
+    )
+    max_snr: PositiveNumber = spec_field(
+        500.0,
+        description="Signal-to-noise ratio (signal std / noise std) above which a barrier "
+        "penalises the GP's marginal likelihood.",
+    )
+    max_length_scale: PositiveNumber = spec_field(
+        1000.0,
+        description="Length-scale, in standard deviations of the training inputs, above which "
+        "a barrier penalises the GP's marginal likelihood.",
+    )
+    barrier_power: PositiveInteger = spec_field(
+        30, description="Power p of the barrier penalty (ratio / limit)^p on SNR and length-scales."
+    )
+    sparse: SparseSpec = spec_field(SparseSpec(), description="Sparse GP settings (section 3.8.1).")
+
+
+class OptimizerSpec(SpecModel):
+    """Iteration budgets of the two optimisations (not given by the report)."""
+
+    gp_iterations: PositiveInteger = spec_field(
+        300, description="Maximum iterations of each GP hyper-parameter fit."
+    )
+    policy_iterations: PositiveInteger = spec_field(
+        150, description="Maximum iterations of each policy search (Algorithm 2 line 6)."
+    )
+    policy_restarts: NonNegativeInteger = spec_field(
+        0,
+        description="Extra policy searches per iteration from fresh random parameters; the "
+        "best result is kept.",
+    )
+
+
+class EvaluationSpec(SpecModel):
+    """Test of a learned policy: independent rollouts from p(x_0) (Algorithm 3)."""
+
+    rollouts: PositiveInteger = spec_field(1000, description="Number of test rollouts.")
+    duration: PositiveNumber = spec_field(
+        description="Length of each test rollout, a whole number of time steps.", unit="s"
+    )
+    distance_bins: tuple[PositiveNumber, ...] = spec_field(
+        description="Increasing edges of the distance histogram (figs. 3.14, 3.25, 3.30, 3.35), "
+        "distance d of eqs. 3.35, 3.40, 3.44, 3.47.",
+        unit="m",
+        min_length=1,
+    )
+    success_distance: PositiveNumber | None = spec_field(
+        None,
+        description="A rollout succeeds when d <= success_distance at its end; null: success "
+        "means neither failed nor aborted.",
+        unit="m",
+    )
+    failure_distance: PositiveNumber | None = spec_field(
+        None,
+        description="A rollout fails when d > failure_distance at its end or when it is "
+        "aborted; null: only an abort is a failure.",
+        unit="m",
+    )
+    abort: dict[Text, PositiveNumber] = spec_field(
+        default_factory=dict,
+        description="State name -> limit: a rollout on the system (random, learning or test) "
+        "stops when |state| exceeds its limit, keeping the data so far (unicycle: theta and "
+        "psi_f at pi/3).",
+        unit="state units",
+    )
+
+    @model_validator(mode="after")
+    def _ordered_distances(self) -> EvaluationSpec:
+        bins = self.distance_bins
+        if any(upper <= lower for lower, upper in itertools.pairwise(bins)):
+            raise FieldError("distance_bins", f"must be strictly increasing, got {list(bins)}")
+        success, failure = self.success_distance, self.failure_distance
+        if success is not None and failure is not None and success > failure:
+            raise FieldError(
+                "success_distance", f"{success:g} m exceeds failure_distance ({failure:g} m)"
+            )
+        return self
+
+
+__all__ = [
+    "ControlSpec",
+    "CostSpec",
+    "CovarianceSpec",
+    "EvaluationSpec",
+    "HorizonSpec",
+    "InitialStateSpec",
+    "LinearPolicy",
+    "ModelSpec",
+    "OptimizerSpec",
+    "PolicySpec",
+    "QuadraticCost",
+    "RandomRolloutsSpec",
+    "RbfPolicy",
+    "SaturatingCost",
+    "SparseSpec",
+]

@@ -1,0 +1,258 @@
+"""The task: everything one experiment needs, validated as a whole (report Algorithm 2, inputs).
+
+Defaults that depend on the system (measurement noise, cost target, learned state) are filled in
+before validation, so a validated :class:`Task` is fully resolved. Checks that need the state
+dimension use :data:`pilco_cli.layouts.STATE_LAYOUTS`; the spec layer does not import the
+simulators.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Mapping, Sequence
+from typing import Annotated, Any
+
+import numpy as np
+from pydantic import Field, model_validator
+
+from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
+from pilco_cli.spec._base import (
+    FieldError,
+    NonNegativeInteger,
+    NonNegativeNumber,
+    PositiveInteger,
+    PositiveNumber,
+    SpecModel,
+    spec_field,
+)
+from pilco_cli.spec.sections import (
+    ControlSpec,
+    CostSpec,
+    EvaluationSpec,
+    HorizonSpec,
+    InitialStateSpec,
+    ModelSpec,
+    OptimizerSpec,
+    PolicySpec,
+    RandomRolloutsSpec,
+)
+from pilco_cli.spec.system_params import SYSTEM_MODELS, SystemSpec
+from pilco_cli.spec.units import duration_to_steps, grown_horizon_steps
+
+DEFAULT_MEASUREMENT_NOISE_STD = 0.01
+TASK_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+
+
+class Task(SpecModel):
+    """A learning task: system, control, start state, cost, horizon, policy and budgets."""
+
+    name: Annotated[str, Field(pattern=TASK_NAME_PATTERN, max_length=100)] = spec_field(
+        description="Name of the task (letters, digits, '_', '-', '.'); names its run directory."
+    )
+    seed: NonNegativeInteger = spec_field(
+        0,
+        description="Seed of every random draw of a run (random rollouts, policy "
+        "initialisation, measurement noise, evaluation start states).",
+    )
+    system: SystemSpec = spec_field(description="The dynamic system and its parameters.")
+    dt: PositiveNumber = spec_field(
+        description="Time discretisation Delta_t: control decisions and measurements every dt "
+        "(eq. 3.34).",
+        unit="s",
+    )
+    control: ControlSpec = spec_field(description="Control signal settings.")
+    initial_state: InitialStateSpec = spec_field(description="Start state distribution p(x_0).")
+    measurement_noise: tuple[NonNegativeNumber, ...] = spec_field(
+        description="Standard deviation of the Gaussian noise on each measured state entry, in "
+        f"the system's order; zero allowed. Default: {DEFAULT_MEASUREMENT_NOISE_STD} each.",
+        unit="state units",
+    )
+    cost: CostSpec = spec_field(description="Immediate cost (section 3.6).")
+    horizon: HorizonSpec = spec_field(description="Prediction horizon (Algorithm 2).")
+    policy: PolicySpec = spec_field(description="Policy representation (section 3.5.1).")
+    random_rollouts: RandomRolloutsSpec = spec_field(
+        description="Initial random experience (Algorithm 2 line 3)."
+    )
+    policy_searches: PositiveInteger = spec_field(
+        description="Number PS of policy searches, each followed by one rollout (Algorithm 2)."
+    )
+    model: ModelSpec = spec_field(description="GP dynamics model settings.")
+    optimizer: OptimizerSpec = spec_field(OptimizerSpec(), description="Optimiser budgets.")
+    evaluation: EvaluationSpec = spec_field(description="Evaluation settings (Algorithm 3).")
+
+    @model_validator(mode="before")
+    @classmethod
+    def _fill_system_defaults(cls, data: Any) -> Any:
+        if not isinstance(data, Mapping):
+            return data
+        system = data.get("system")
+        kind = system.get("kind") if isinstance(system, Mapping) else None
+        if not isinstance(kind, str) or kind not in SYSTEM_MODELS:
+            return data
+        layout = STATE_LAYOUTS[kind]
+        filled = dict(data)
+        filled.setdefault("measurement_noise", [DEFAULT_MEASUREMENT_NOISE_STD] * layout.state_dim)
+        cost = filled.get("cost")
+        if isinstance(cost, Mapping) and "target" not in cost:
+            filled["cost"] = {**cost, "target": list(SYSTEM_MODELS[kind].default_cost_target)}
+        model = filled.get("model", {})
+        if isinstance(model, Mapping) and "learned_state" not in model:
+            filled["model"] = {**model, "learned_state": list(layout.state_names)}
+        return filled
+
+    @model_validator(mode="after")
+    def _consistent_with_system(self) -> Task:
+        layout = self.state_layout
+        names = ", ".join(layout.state_names)
+        state = f"the {self.system.kind} state has {layout.state_dim} entries ({names})"
+        vectors = {
+            "initial_state.mean": self.initial_state.mean,
+            "measurement_noise": self.measurement_noise,
+            "cost.target": self.cost.target,
+        }
+        for field, vector in vectors.items():
+            if len(vector) != layout.state_dim:
+                raise FieldError(field, f"has {len(vector)} entries, {state}")
+        if self.initial_state.covariance.dim != layout.state_dim:
+            raise FieldError(
+                "initial_state.covariance",
+                f"has {self.initial_state.covariance.dim} rows, {state}",
+            )
+        actuators = self.system.action_names
+        if len(self.control.u_max) != len(actuators):
+            raise FieldError(
+                "control.u_max",
+                f"has {len(self.control.u_max)} entries, the {self.system.kind} has "
+                f"{len(actuators)} actuator(s) ({', '.join(actuators)})",
+            )
+        self._check_state_names(layout)
+        self._check_durations()
+        return self
+
+    def _check_state_names(self, layout: StateLayout) -> None:
+        learned = self.model.learned_state
+        for name in learned:
+            if name not in layout.state_names:
+                raise FieldError(
+                    "model.learned_state",
+                    f"unknown state '{name}'",
+                    f"use names of the {self.system.kind} state: {', '.join(layout.state_names)}",
+                )
+        indices = [layout.index(name) for name in learned]
+        if indices != sorted(set(indices)):
+            raise FieldError(
+                "model.learned_state",
+                "lists a state twice or out of the system's order",
+                f"list them in the order {', '.join(layout.state_names)}",
+            )
+        for name, target in zip(layout.state_names, self.cost.target, strict=True):
+            if target is not None and name not in learned:
+                raise FieldError(
+                    "cost.target",
+                    f"sets a target for '{name}', which is not in model.learned_state",
+                    f"add '{name}' to model.learned_state or set its target to null",
+                )
+        for name in self.evaluation.abort:
+            if name not in layout.state_names:
+                raise FieldError(
+                    f"evaluation.abort.{name}",
+                    "is not a state name",
+                    f"use names of the {self.system.kind} state: {', '.join(layout.state_names)}",
+                )
+
+    def _check_durations(self) -> None:
+        durations = {
+            "horizon.initial": self.horizon.initial,
+            "horizon.max": self.horizon.max,
+            "random_rollouts.duration": self.random_rollouts.duration,
+            "evaluation.duration": self.evaluation.duration,
+        }
+        for field, seconds in durations.items():
+            try:
+                duration_to_steps(seconds, self.dt)
+            except ValueError as error:
+                raise FieldError(field, str(error)) from None
+        if self.horizon.max < self.horizon.initial:
+            raise FieldError(
+                "horizon.max",
+                f"{self.horizon.max:g} s is shorter than horizon.initial "
+                f"({self.horizon.initial:g} s)",
+                "make max >= initial",
+            )
+
+    # --- Layout and conversions used by the other layers --------------------------------
+
+    @property
+    def state_layout(self) -> StateLayout:
+        """State names (and angles) of the simulated system, in the order of every vector."""
+        return STATE_LAYOUTS[self.system.kind]
+
+    @property
+    def learned_state_indices(self) -> tuple[int, ...]:
+        """Indices into the simulator state of ``model.learned_state``."""
+        return tuple(self.state_layout.index(name) for name in self.model.learned_state)
+
+    @property
+    def action_dim(self) -> int:
+        """Number of actuators (length of ``control.u_max``)."""
+        return self.system.action_dim
+
+    @property
+    def initial_mean(self) -> np.ndarray:
+        """mu_0 as a float64 array of the simulator state's length."""
+        return np.array(self.initial_state.mean, dtype=float)
+
+    @property
+    def initial_covariance(self) -> np.ndarray:
+        """Sigma_0 as a float64 (D, D) array."""
+        return self.initial_state.covariance.matrix()
+
+    def steps(self, seconds: float) -> int:
+        """Number of time steps of ``dt`` in ``seconds``; see :mod:`pilco_cli.spec.units`."""
+        return duration_to_steps(seconds, self.dt)
+
+    @property
+    def initial_horizon_steps(self) -> int:
+        """T_init in steps."""
+        return self.steps(self.horizon.initial)
+
+    @property
+    def max_horizon_steps(self) -> int:
+        """T_max in steps."""
+        return self.steps(self.horizon.max)
+
+    @property
+    def random_rollout_steps(self) -> int:
+        """Length of each random rollout in steps."""
+        return self.steps(self.random_rollouts.duration)
+
+    @property
+    def evaluation_steps(self) -> int:
+        """Length of each test rollout in steps."""
+        return self.steps(self.evaluation.duration)
+
+    def next_horizon_steps(self, steps: int) -> int:
+        """Horizon after one growth from ``steps`` (Algorithm 2 line 9), rounded up, capped."""
+        return grown_horizon_steps(steps, self.horizon.growth, self.max_horizon_steps)
+
+    def updated(self, changes: Mapping[str, Any], source: str = "<updated task>") -> Task:
+        """A validated copy with ``changes`` applied, keyed by dotted paths (``"cost.width"``).
+
+        Raises :class:`pilco_cli.errors.PilcoUserError` naming ``source`` for an invalid result.
+        """
+        from pilco_cli.spec.loading import task_from_data
+
+        data = self.model_dump(mode="json")
+        for path, value in changes.items():
+            _set_dotted(data, path.split("."), value)
+        return task_from_data(data, source)
+
+
+def _set_dotted(data: Any, keys: Sequence[str], value: Any) -> None:
+    node = data
+    for key in keys[:-1]:
+        node = node[int(key)] if isinstance(node, list) else node.setdefault(key, {})
+    last = keys[-1]
+    if isinstance(node, list):
+        node[int(last)] = value
+    else:
+        node[last] = value
