@@ -1,0 +1,47 @@
+"""Gaussian-process dynamics models: SE-ARD GPs, ML-II fit and exact moment matching (chapter 2).
+
+Public API (NumPy in, NumPy out; variances are *latent*, without observation noise)::
+
+    from pilco_cli import gp
+    model = gp.fit(X, Y, seed=0, init=None, noise_floor=1e-4)   # X (n, D), Y (n, E) -> GPModel
+    mean, var = model.predict(Xs)                                # (m, E), (m, E)
+    M, S, C = gp.moment_match(model, mu, Sigma)                  # (E,), (E, E), (D, E)
+    next_model = gp.fit(X2, Y2, init=model.hyperparameters)      # warm start
+
+The differentiable core for jitted objectives is :func:`moment_match_core` on the fixed-shape
+pytree :class:`PredictiveGP` made by :func:`predictive` (padded to :func:`bucket_size`).
+"""
+
+from pilco_cli.gp.kernel import gram_matrix, se_ard, se_ard_gram, se_ard_gram_per_target
+from pilco_cli.gp.model import (
+    FitInfo,
+    GPHyperparameters,
+    GPModel,
+    PredictiveGP,
+    bucket_size,
+    build_model,
+    predict_core,
+    predictive,
+)
+from pilco_cli.gp.moments import moment_match, moment_match_core
+from pilco_cli.gp.training import barrier_penalty, fit, negative_log_marginal_likelihood
+
+__all__ = [
+    "FitInfo",
+    "GPHyperparameters",
+    "GPModel",
+    "PredictiveGP",
+    "barrier_penalty",
+    "bucket_size",
+    "build_model",
+    "fit",
+    "gram_matrix",
+    "moment_match",
+    "moment_match_core",
+    "negative_log_marginal_likelihood",
+    "predict_core",
+    "predictive",
+    "se_ard",
+    "se_ard_gram",
+    "se_ard_gram_per_target",
+]

@@ -1,0 +1,264 @@
+"""A conditioned GP model, its fixed-shape predictive representation, and point prediction.
+
+E independent GPs with SE-ARD kernels (report eq. 2.2) share n training inputs of dimension D and
+have zero prior mean (section 2.2.1). A :class:`GPModel` holds NumPy arrays and is what callers
+outside the differentiable core use; :class:`PredictiveGP` is the JAX pytree that the jitted
+moment-matching core consumes, padded to a size bucket so that a growing data set does not
+recompile the objective at every policy search.
+
+Variance convention, used everywhere in this package: *latent* variance, the variance of the
+function value h(x) without the observation noise sigma_eps^2.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+import scipy.linalg
+
+from pilco_cli._jax import jax, jnp
+from pilco_cli.gp.kernel import se_ard_gram, se_ard_gram_per_target
+
+BUCKET_STEP = 50
+JITTER_LADDER = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0)
+
+
+class GPHyperparameters(NamedTuple):
+    """Log-hyperparameters of E independent SE-ARD GPs (eq. 2.2 plus noise).
+
+    All entries are natural logarithms: ``log_lengthscales`` (E, D) of ell_i, ``log_signal_std``
+    (E,) of alpha, ``log_noise_std`` (E,) of sigma_eps. Pass it as ``init=`` to :func:`gp.fit` to
+    warm-start the next fit.
+    """
+
+    log_lengthscales: np.ndarray
+    log_signal_std: np.ndarray
+    log_noise_std: np.ndarray
+
+
+@dataclass(frozen=True)
+class FitInfo:
+    """How the ML-II fit (eq. 2.9) of each output went; every array has one entry per output.
+
+    ``nlml`` is the negative log marginal likelihood at the returned hyperparameters (without the
+    barrier penalty, which is reported separately as ``penalty``). ``max_jitter`` is the largest
+    diagonal jitter any likelihood evaluation needed and ``jitter_retries`` how many evaluations
+    had to be retried with more jitter (0 when every Cholesky factorization succeeded at once).
+    """
+
+    nlml: np.ndarray
+    penalty: np.ndarray
+    iterations: np.ndarray
+    evaluations: np.ndarray
+    converged: tuple[bool, ...]
+    messages: tuple[str, ...]
+    max_jitter: np.ndarray
+    jitter_retries: np.ndarray
+    warm_started: bool
+    restarts: int
+
+
+class PredictiveGP(NamedTuple):
+    """Fixed-shape predictive representation of E GPs: a JAX pytree of float64 arrays.
+
+    ``inputs`` (m, D): training (or inducing) inputs, padded rows arbitrary.
+    ``beta`` (E, m): ``(K + sn^2 I)^{-1} y`` per target (eq. 2.11), 0 on padded rows.
+    ``inv_gram`` (E, m, m): ``(K + sn^2 I)^{-1}``, 0 on padded rows and columns; a sparse GP puts
+    ``K_MM^{-1} - B^{-1}`` here and its eq. (2.30) weights in ``beta``.
+    ``log_lengthscales`` (E, D), ``log_signal_std`` (E,).
+    """
+
+    inputs: jnp.ndarray
+    beta: jnp.ndarray
+    inv_gram: jnp.ndarray
+    log_lengthscales: jnp.ndarray
+    log_signal_std: jnp.ndarray
+
+
+def _frozen(array: np.ndarray) -> np.ndarray:
+    array = np.array(array, dtype=np.float64)
+    array.flags.writeable = False
+    return array
+
+
+@dataclass(frozen=True, eq=False)
+class GPModel:
+    """E independent GPs conditioned on training data (eqs. 2.11-2.12); NumPy arrays, read-only.
+
+    ``inputs`` (n, D), ``targets`` (n, E), ``hyperparameters`` (log-arrays), ``beta`` (E, n),
+    ``inv_gram`` (E, n, n), ``jitter`` (E,): the jitter added to the diagonal of
+    ``K + sn^2 I`` so that it factorized (0 almost always), ``fit_info``: None when the model was
+    built from given hyperparameters rather than fitted.
+    """
+
+    inputs: np.ndarray
+    targets: np.ndarray
+    hyperparameters: GPHyperparameters
+    beta: np.ndarray
+    inv_gram: np.ndarray
+    jitter: np.ndarray
+    fit_info: FitInfo | None = None
+
+    @property
+    def num_points(self) -> int:
+        return self.inputs.shape[0]
+
+    @property
+    def input_dim(self) -> int:
+        return self.inputs.shape[1]
+
+    @property
+    def target_dim(self) -> int:
+        return self.targets.shape[1]
+
+    def predict(self, test_inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Latent predictive mean and variance at deterministic inputs, eqs. (2.11)-(2.12).
+
+        ``test_inputs`` (m, D) -> ``(mean (m, E), variance (m, E))``. The variance is that of
+        h(x), without observation noise (add ``exp(2 log_noise_std)`` for a noisy observation).
+        """
+        points = np.atleast_2d(np.asarray(test_inputs, dtype=np.float64))
+        mean, variance = _predict_jit(predictive(self, pad_to=self.num_points), jnp.asarray(points))
+        return np.asarray(mean), np.asarray(variance)
+
+
+def bucket_size(n: int, step: int = BUCKET_STEP) -> int:
+    """The padded size for n training points: the next multiple of ``step`` (50), at least one step.
+
+    Padded points are exact no-ops but still cost time (the moment-matching cost grows as m^2),
+    and a recompilation of the whole objective costs about 5 s, so the bucket is a fixed step:
+    at most ``step - 1`` wasted points.
+    """
+    if n < 1:
+        raise ValueError(f"bucket_size needs n >= 1, got {n}")
+    return step * -(-n // step)
+
+
+def predictive(model: GPModel, pad_to: int | None = None) -> PredictiveGP:
+    """The fixed-shape :class:`PredictiveGP` of a model, padded with zero-weight rows.
+
+    ``pad_to=None`` pads to :func:`bucket_size` of the number of training points; pass
+    ``pad_to=model.num_points`` for no padding. Padded inputs are zeros, and their ``beta`` and
+    ``inv_gram`` entries are exactly 0, so they contribute nothing to any prediction.
+    """
+    n = model.num_points
+    size = bucket_size(n) if pad_to is None else int(pad_to)
+    if size < n:
+        raise ValueError(f"pad_to={size} is smaller than the {n} training points")
+    pad = size - n
+    hyper = model.hyperparameters
+    return PredictiveGP(
+        inputs=jnp.asarray(np.pad(model.inputs, ((0, pad), (0, 0)))),
+        beta=jnp.asarray(np.pad(model.beta, ((0, 0), (0, pad)))),
+        inv_gram=jnp.asarray(np.pad(model.inv_gram, ((0, 0), (0, pad), (0, pad)))),
+        log_lengthscales=jnp.asarray(hyper.log_lengthscales, dtype=jnp.float64),
+        log_signal_std=jnp.asarray(hyper.log_signal_std, dtype=jnp.float64),
+    )
+
+
+def predict_core(pred: PredictiveGP, test_inputs: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Latent mean and variance (m, E) at deterministic inputs (m, D), eqs. (2.11)-(2.14).
+
+    Pure JAX on the predictive representation; the variance is clipped at 0 from below.
+    """
+    cross = se_ard_gram_per_target(
+        test_inputs, pred.inputs, pred.log_lengthscales, pred.log_signal_std
+    )  # (E, m, n)
+    mean = jnp.einsum("emn,en->me", cross, pred.beta)
+    explained = jnp.sum(jnp.matmul(cross, pred.inv_gram) * cross, axis=-1)  # (E, m)
+    variance = jnp.exp(2.0 * pred.log_signal_std)[:, None] - explained
+    return mean, jnp.maximum(variance, 0.0).T
+
+
+_predict_jit = jax.jit(predict_core)
+
+
+def _as_2d(array: np.ndarray, name: str) -> np.ndarray:
+    array = np.asarray(array, dtype=np.float64)
+    if array.ndim == 1:
+        array = array[:, None]
+    if array.ndim != 2 or array.shape[0] < 1:
+        raise ValueError(f"{name} must have shape (n, ...) with n >= 1, got {array.shape}")
+    if not np.all(np.isfinite(array)):
+        raise ValueError(f"{name} contains NaN or infinite values")
+    return array
+
+
+def check_data(inputs: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Validated float64 copies of training inputs (n, D) and targets (n, E) (1-D -> one column)."""
+    inputs = _as_2d(inputs, "GP inputs")
+    targets = _as_2d(targets, "GP targets")
+    if inputs.shape[0] != targets.shape[0]:
+        raise ValueError(
+            f"GP inputs have {inputs.shape[0]} rows but targets have {targets.shape[0]}"
+        )
+    return inputs, targets
+
+
+def factorize_with_jitter(matrix: np.ndarray) -> tuple[tuple[np.ndarray, bool], float]:
+    """Cholesky factor of a symmetric PSD matrix, adding diagonal jitter until it factorizes.
+
+    Tries the jitter ladder ``JITTER_LADDER`` times the mean diagonal; returns the factor (as
+    ``scipy.linalg.cho_factor`` gives it) and the jitter that was added.
+    """
+    scale = float(np.mean(np.diag(matrix)))
+    scale = scale if np.isfinite(scale) and scale > 0 else 1.0
+    identity = np.eye(matrix.shape[0])
+    for relative in JITTER_LADDER:
+        jitter = relative * scale
+        try:
+            factor = scipy.linalg.cho_factor(matrix + jitter * identity, lower=True)
+        except np.linalg.LinAlgError:
+            continue
+        if np.all(np.isfinite(factor[0])):
+            return factor, jitter
+    raise np.linalg.LinAlgError("matrix does not factorize even with jitter equal to its diagonal")
+
+
+def build_model(
+    inputs: np.ndarray,
+    targets: np.ndarray,
+    hyperparameters: GPHyperparameters,
+    fit_info: FitInfo | None = None,
+) -> GPModel:
+    """Condition E GPs with given log-hyperparameters on data: beta and (K + sn^2 I)^{-1}, eq. 2.11.
+
+    A Gram matrix that fails to factorize is retried with more diagonal jitter; the jitter used
+    is recorded in ``GPModel.jitter``.
+    """
+    inputs, targets = check_data(inputs, targets)
+    num_targets = targets.shape[1]
+    hyper = GPHyperparameters(*(np.asarray(value, dtype=np.float64) for value in hyperparameters))
+    expected = (num_targets, inputs.shape[1])
+    if hyper.log_lengthscales.shape != expected or hyper.log_signal_std.shape != expected[:1]:
+        raise ValueError(
+            f"hyperparameters are for shape {hyper.log_lengthscales.shape}, data need {expected}"
+        )
+    betas, inverses, jitters = [], [], []
+    identity = np.eye(inputs.shape[0])
+    for target in range(num_targets):
+        gram = np.asarray(
+            se_ard_gram(
+                jnp.asarray(inputs),
+                jnp.asarray(inputs),
+                jnp.asarray(hyper.log_lengthscales[target]),
+                jnp.asarray(hyper.log_signal_std[target]),
+            )
+        )
+        gram = gram + np.exp(2.0 * hyper.log_noise_std[target]) * identity
+        factor, jitter = factorize_with_jitter(gram)
+        inverse = scipy.linalg.cho_solve(factor, identity)
+        inverses.append(0.5 * (inverse + inverse.T))
+        betas.append(scipy.linalg.cho_solve(factor, targets[:, target]))
+        jitters.append(jitter)
+    return GPModel(
+        inputs=_frozen(inputs),
+        targets=_frozen(targets),
+        hyperparameters=GPHyperparameters(*(_frozen(value) for value in hyper)),
+        beta=_frozen(np.stack(betas)),
+        inv_gram=_frozen(np.stack(inverses)),
+        jitter=_frozen(np.array(jitters)),
+        fit_info=fit_info,
+    )
