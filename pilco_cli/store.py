@@ -249,7 +249,8 @@ class RunDirectory:
             return _find_complete_group(handle, _normalise(path)) is not None
 
     def group_names(self, path: str) -> list[str]:
-        """Sorted names of the complete child groups of ``path`` ("" is the root)."""
+        """Sorted names of the complete child groups of ``path`` ("" is the root); KeyError if
+        ``path`` is not a complete group."""
         with self._read() as handle:
             group = handle if _normalise(path) == "" else self._complete_group(handle, path)
             return _complete_children(group)
@@ -318,8 +319,6 @@ class RunDirectory:
         self._acquire_lock()
 
         def write(handle: h5py.File) -> None:
-            if key in handle:
-                del handle[key]
             group = handle.create_group(key)
             group.attrs[COMPLETE] = False
             _write_tree(group, tree)
@@ -327,7 +326,7 @@ class RunDirectory:
                 group.attrs[name] = _attribute_value(value)
             group.attrs[COMPLETE] = True
 
-        with self._read() as handle:
+        with h5py.File(self.path / RUN_FILE, "r") as handle:  # the current file, not a snapshot
             exists = key in handle
         self._commit(write, replacing=key if exists else None)
 
@@ -337,7 +336,7 @@ class RunDirectory:
         if key == "":
             raise ValueError("cannot delete the root group")
         self._acquire_lock()
-        with self._read() as handle:
+        with h5py.File(self.path / RUN_FILE, "r") as handle:  # the current file, not a snapshot
             if key not in handle:
                 return
         self._commit(lambda handle: None, replacing=key)

@@ -268,6 +268,17 @@ def test_rewrite_replace_delete_and_sorted_names(tmp_path):
         run.read_group("searches/010")
     with pytest.raises(ValueError):
         run.delete_group("")
+    with run.snapshot():  # reads inside see one state; writes inside still go to the current file
+        run.write_group("evaluation", {"returns": np.arange(5.0)})
+        run.write_group("evaluation", {"returns": np.arange(6.0)})
+        run.write_group("searches/2000", {"first": 1})
+        run.write_group("searches/2000", {"second": 2})
+        run.delete_group("searches/000")
+        assert len(run.read_group("evaluation")["returns"]) == 4
+        assert run.group_names("searches") == ["000", "001", "002", "1000"]
+    assert len(run.read_group("evaluation")["returns"]) == 6
+    assert run.group_names("searches") == ["001", "002", "1000", "2000"]
+    assert run.read_group("searches/2000") == {"second": 2}
 
 
 def test_replacing_and_deleting_groups_repacks_the_file(tmp_path):
