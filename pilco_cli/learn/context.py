@@ -1,0 +1,176 @@
+"""Everything the learning loop derives from a task, computed once: the one place where the task
+file's fields meet the simulators, the propagation and the policy.
+
+Random streams: every random draw of a run comes from ``numpy.random.default_rng([seed, stream,
+index])`` with the run's seed (recorded in ``run.h5``), a fixed stream number per purpose
+(:class:`Stream`) and the index of the rollout or policy search it belongs to. A resumed run
+therefore draws exactly what an uninterrupted run draws.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from enum import IntEnum
+from typing import Any
+
+import numpy as np
+
+from pilco_cli.policies import PolicyConfig, init_linear_policy, init_rbf_policy
+from pilco_cli.propagate import PropagationSetup
+from pilco_cli.spec import Task
+from pilco_cli.systems import System, get_system
+
+
+class Stream(IntEnum):
+    """Fixed stream numbers of the run's random draws (see the module docstring)."""
+
+    RANDOM_ROLLOUT = 0
+    POLICY_ROLLOUT = 1
+    POLICY_INIT = 2
+    POLICY_RESTARTS = 3
+    GP_FIT = 4
+    EVALUATION = 5
+
+
+def stream_rng(seed: int, stream: Stream, index: int = 0) -> np.random.Generator:
+    """The generator of one random stream of a run (module docstring)."""
+    return np.random.default_rng([int(seed), int(stream), int(index)])
+
+
+@dataclass(frozen=True)
+class LearningContext:
+    """The static, derived description of a task used by train, evaluate and report."""
+
+    task: Task
+    seed: int
+    system: System
+    params: Any
+    learned_indices: tuple[int, ...]  # system-state entries that form the learned state x
+    angle_indices: tuple[int, ...]  # positions of the angles within x
+    setup: PropagationSetup
+    policy_config: PolicyConfig
+    initial_mean: np.ndarray  # of the propagated state s_0 (x_0, then u_{-1} = 0 under FOH)
+    initial_cov: np.ndarray
+    system_initial_mean: np.ndarray  # p(x_0) in the system's own coordinates
+    system_initial_cov: np.ndarray
+
+    @property
+    def dt(self) -> float:
+        return float(self.task.dt)
+
+    @property
+    def first_order_hold(self) -> bool:
+        return self.task.control.hold == "first_order"
+
+    @property
+    def u_max(self) -> np.ndarray:
+        return np.asarray(self.task.control.u_max, dtype=np.float64)
+
+    def steps(self, seconds: float) -> int:
+        return self.task.steps(seconds)
+
+    @property
+    def initial_horizon(self) -> int:
+        return self.steps(self.task.horizon.initial)
+
+    @property
+    def max_horizon(self) -> int:
+        return self.steps(self.task.horizon.max)
+
+    def grown_horizon(self, horizon: int) -> int:
+        """T := min(growth * T, T_max) in whole steps, rounded up (Algorithm 2, line 9).
+
+        Rounding up reproduces the report's cart-pole horizons 2.5 s -> 3.2 s -> 4 s.
+        """
+        grown = math.ceil(self.task.horizon.growth * horizon - 1e-9)
+        return min(max(grown, horizon + 1), self.max_horizon)
+
+    def initial_policy(self):
+        """Footnote 20 of section 3.7: linear weights ~ N(0, 0.01); RBF centres from the
+        trig-augmented initial distribution, pseudo-targets ~ N(0, 0.01)."""
+        from pilco_cli.trig import augment_moments, replace_angles_indices
+
+        rng = stream_rng(self.seed, Stream.POLICY_INIT)
+        d = len(self.learned_indices)
+        keep = list(replace_angles_indices(d, self.angle_indices))
+        mean, cov, _ = augment_moments(
+            np.asarray(self.initial_mean[:d]),
+            np.asarray(self.initial_cov[:d, :d]),
+            self.setup.angle_selector[:, :d],
+        )
+        input_mean = np.asarray(mean)[keep]
+        input_cov = np.asarray(cov)[np.ix_(keep, keep)]
+        f = self.policy_config.action_dim
+        if self.task.policy.kind == "linear":
+            return init_linear_policy(rng, len(keep), f)
+        return init_rbf_policy(rng, self.task.policy.basis_functions, input_mean, input_cov, f)
+
+
+def build_context(task: Task, seed: int | None = None) -> LearningContext:
+    """Derive the learning context of ``task`` (optionally with another seed)."""
+    system = get_system(task.system.kind)
+    params = task.system_params(system.params_type)
+    layout = system.layout
+    learned_names = task.learned_state_names(layout)
+    learned_indices = tuple(layout.index(name) for name in learned_names)
+    angle_indices = tuple(
+        position for position, name in enumerate(learned_names) if name in layout.angle_names
+    )
+    first_order_hold = task.control.hold == "first_order"
+    u_max = tuple(float(u) for u in task.control.u_max)
+
+    geometry = system.cost_geometry(params)
+    combos = np.asarray(geometry.angle_combinations, dtype=np.float64)
+    full_dim = layout.state_dim
+    dropped = [i for i in range(full_dim) if i not in learned_indices]
+    if np.any(combos[:, dropped] != 0):
+        raise ValueError("the cost depends on state entries the task does not learn")
+    j_map = list(learned_indices) + list(range(full_dim, full_dim + 2 * combos.shape[0]))
+    k = len(learned_indices)
+    remapped_j = tuple(
+        j_map.index(index) if index < full_dim else k + (index - full_dim)
+        for index in geometry.j_indices
+    )
+    target_state = np.array(
+        [np.nan if value is None else float(value) for value in task.cost.target_values(layout)]
+    )
+    setup = PropagationSetup(
+        state_dim=k,
+        action_dim=len(u_max),
+        angle_indices=angle_indices,
+        first_order_hold=first_order_hold,
+        cost_kind=task.cost.kind,
+        cost_width=float(task.cost.width),
+        cost_angle_combinations=tuple(map(tuple, combos[:, list(learned_indices)].tolist())),
+        cost_j_indices=remapped_j,
+        cost_C=tuple(map(tuple, np.asarray(geometry.C, dtype=np.float64).tolist())),
+        cost_j_target=tuple(np.asarray(geometry.j_target(target_state), dtype=float).tolist()),
+    )
+    policy_config = PolicyConfig(u_max=u_max, **task.policy.fixed_settings())
+
+    mean = np.asarray(task.initial_state.mean, dtype=np.float64)
+    cov = task.initial_state.covariance_matrix()
+    x_mean = mean[list(learned_indices)]
+    x_cov = cov[np.ix_(learned_indices, learned_indices)]
+    if first_order_hold:
+        f = len(u_max)
+        s_mean = np.concatenate([x_mean, np.zeros(f)])
+        s_cov = np.zeros((k + f, k + f))
+        s_cov[:k, :k] = x_cov
+    else:
+        s_mean, s_cov = x_mean, x_cov
+    return LearningContext(
+        task=task,
+        seed=int(task.seed if seed is None else seed),
+        system=system,
+        params=params,
+        learned_indices=learned_indices,
+        angle_indices=angle_indices,
+        setup=setup,
+        policy_config=policy_config,
+        initial_mean=s_mean,
+        initial_cov=s_cov,
+        system_initial_mean=mean,
+        system_initial_cov=cov,
+    )

@@ -1,0 +1,283 @@
+"""Algorithm 2 of the report: random rollouts, then PS times (fit, search, grow T, interact).
+
+Each step is written to the run directory as soon as it completes, so a run can be resumed from
+its last completed step (``resume``) with the same results as an uninterrupted run:
+
+1. ``/rollouts/000 .. J-1``: the random rollouts (uniform actions in [-u_max, u_max]).
+2. For search j = 0 .. PS-1: ``/searches/j`` (the model, the policy, the prediction, the
+   optimiser's trace, timings, the horizon), then ``/rollouts/J+j``: the policy applied to the
+   system for the (possibly grown) horizon.
+
+A search whose group exists but whose rollout does not is completed by applying its stored policy.
+The random draws of every step come from streams indexed by the step (see ``learn.context``).
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+
+from pilco_cli import gp
+from pilco_cli.learn.context import LearningContext, Stream, stream_rng
+from pilco_cli.learn.data import policy_features, training_set
+from pilco_cli.learn.policy_search import search_policy
+from pilco_cli.learn.serialize import (
+    hyperparameters_from_group,
+    model_group,
+    policy_from_group,
+    policy_group,
+)
+from pilco_cli.policies import policy_actions
+from pilco_cli.propagate import predict_trajectory_jit
+from pilco_cli.store import RunDirectory
+from pilco_cli.systems.integrate import simulate
+
+Event = Callable[[str, dict[str, Any]], None]
+
+
+def _quiet(kind: str, data: dict[str, Any]) -> None:
+    return None
+
+
+def make_controller(context: LearningContext, policy) -> Callable[[np.ndarray, int], np.ndarray]:
+    """The deterministic policy pi(x) (3.7) on measured system states (B, D_sys) -> (B, F)."""
+    learned = list(context.learned_indices)
+
+    def controller(observed: np.ndarray, t: int) -> np.ndarray:
+        features = policy_features(np.asarray(observed)[:, learned], context.angle_indices)
+        return np.asarray(policy_actions(policy, context.policy_config, features))
+
+    return controller
+
+
+def random_controller(context: LearningContext, rng: np.random.Generator):
+    """Actions drawn uniformly from [-u_max, u_max] at every step (Algorithm 2, line 3)."""
+    u_max = context.u_max
+
+    def controller(observed: np.ndarray, t: int) -> np.ndarray:
+        return rng.uniform(-u_max, u_max, size=(observed.shape[0], u_max.size))
+
+    return controller
+
+
+def abort_condition(context: LearningContext):
+    """The task's abort test on true states (B, D_sys) -> (B,) bool, or None."""
+    limits = context.task.evaluation.abort_limits(context.system.layout)
+    if not limits:
+        return None
+    indices = np.array([index for index, _ in limits])
+    bounds = np.array([bound for _, bound in limits])
+
+    def abort(states: np.ndarray) -> np.ndarray:
+        return np.any(np.abs(states[:, indices]) > bounds, axis=1)
+
+    return abort
+
+
+def interact(context: LearningContext, controller, steps: int, rng: np.random.Generator, count=1):
+    """Apply a controller to the simulated system from x_0 ~ p(x_0) (Algorithm 2, line 11)."""
+    x0 = rng.multivariate_normal(context.system_initial_mean, context.system_initial_cov, count)
+    return simulate(
+        context.system,
+        context.params,
+        x0,
+        controller,
+        steps,
+        context.dt,
+        context.task.control.hold,
+        np.asarray(context.task.measurement_noise_std(context.system.layout), dtype=np.float64),
+        rng,
+        abort=abort_condition(context),
+    )
+
+
+def _store_rollout(run: RunDirectory, context, rollouts, kind: str, search: int) -> int:
+    length = int(rollouts.length[0])
+    return run.append_rollout(
+        states=rollouts.states[0, : length + 1],
+        observed=rollouts.observed[0, : length + 1],
+        actions=rollouts.actions[0, :length],
+        kind=kind,
+        policy_search=search,
+        dt=context.dt,
+        aborted=bool(rollouts.aborted[0]),
+    )
+
+
+def _rollout_cost(context: LearningContext, states: np.ndarray) -> np.ndarray:
+    from pilco_cli.costs import immediate_cost
+
+    setup = context.setup
+    x = states[:, list(context.learned_indices)]
+    return np.asarray(
+        immediate_cost(
+            setup.cost_kind,
+            x,
+            np.asarray(setup.cost_angle_combinations).reshape(-1, setup.state_dim),
+            setup.cost_j_indices,
+            np.asarray(setup.cost_C),
+            np.asarray(setup.cost_j_target),
+            setup.cost_width,
+        )
+    )
+
+
+def train(
+    context: LearningContext, run: RunDirectory, *, on_event: Event = _quiet
+) -> list[dict[str, Any]]:
+    """Run (or resume) Algorithm 2 in ``run``; returns one summary row per policy search."""
+    task = context.task
+    count = task.random_rollouts.count
+    rollouts = run.rollouts()
+    random_done = sum(1 for r in rollouts if r.kind == "random")
+    for index in range(random_done, count):
+        rng = stream_rng(context.seed, Stream.RANDOM_ROLLOUT, index)
+        steps = context.steps(task.random_rollouts.duration)
+        result = interact(context, random_controller(context, rng), steps, rng)
+        _store_rollout(run, context, result, "random", -1)
+        on_event("random_rollout", {"index": index, "steps": int(result.length[0])})
+
+    searches = run.group_names("searches")
+    summaries = [run.read_group(f"searches/{name}")["summary"] for name in searches]
+    policy = context.initial_policy()
+    horizon = context.initial_horizon
+    hyperparameters = None
+    if searches:
+        last = run.read_group(f"searches/{searches[-1]}")
+        policy = policy_from_group(last["policy"])
+        horizon = int(last["summary"]["next_horizon"])
+        hyperparameters = hyperparameters_from_group(last["model"])
+        policy_rollouts = sum(1 for r in run.rollouts() if r.kind == "policy")
+        if policy_rollouts < len(searches):
+            _apply_policy(context, run, policy, len(searches) - 1, horizon, on_event)
+
+    for search in range(len(searches), task.policy_searches):
+        summary, policy, hyperparameters, horizon = _one_search(
+            context, run, search, policy, horizon, hyperparameters, on_event
+        )
+        summaries.append(summary)
+        _apply_policy(context, run, policy, search, horizon, on_event)
+    return summaries
+
+
+def _apply_policy(context, run, policy, search: int, horizon: int, on_event: Event) -> None:
+    began = time.perf_counter()
+    rng = stream_rng(context.seed, Stream.POLICY_ROLLOUT, search)
+    result = interact(context, make_controller(context, policy), horizon, rng)
+    index = _store_rollout(run, context, result, "policy", search)
+    length = int(result.length[0])
+    cost = _rollout_cost(context, result.states[0, : length + 1])
+    on_event(
+        "policy_rollout",
+        {
+            "search": search,
+            "index": index,
+            "steps": length,
+            "incurred_cost": float(cost.sum()),
+            "aborted": bool(result.aborted[0]),
+            "seconds": time.perf_counter() - began,
+        },
+    )
+
+
+def _one_search(context, run, search: int, policy, horizon: int, hyperparameters, on_event):
+    task = context.task
+    stored = run.rollouts()
+    data = [(r.observed, r.actions) for r in stored]
+    inputs, targets = training_set(
+        data, context.learned_indices, context.angle_indices, context.first_order_hold
+    )
+    on_event("search_start", {"search": search, "n": len(inputs), "horizon": horizon})
+
+    began = time.perf_counter()
+    model = gp.fit(
+        inputs,
+        targets,
+        seed=int(stream_rng(context.seed, Stream.GP_FIT, search).integers(2**31)),
+        init=hyperparameters,
+        **task.model.fit_options(),
+        max_iterations=task.optimizer.gp_iterations,
+    )
+    fit_seconds = time.perf_counter() - began
+    on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
+
+    dynamics = gp.predictive(model, pad_to=gp.bucket_size(len(inputs)))
+
+    def progress(iteration: int, value: float) -> None:
+        on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
+
+    result = search_policy(
+        context.setup,
+        horizon,
+        float(task.cost.exploration),
+        policy,
+        context.policy_config,
+        dynamics,
+        context.initial_mean,
+        context.initial_cov,
+        max_iterations=task.optimizer.policy_iterations,
+        restarts=task.optimizer.policy_restarts,
+        rng=stream_rng(context.seed, Stream.POLICY_RESTARTS, search),
+        on_iteration=progress,
+    )
+    policy = result.policy
+
+    began = time.perf_counter()
+    prediction = predict_trajectory_jit(
+        context.setup,
+        horizon,
+        policy,
+        context.policy_config,
+        dynamics,
+        context.initial_mean,
+        context.initial_cov,
+    )
+    predict_seconds = time.perf_counter() - began
+    cost_mean = np.asarray(prediction.cost_mean)
+    final_cost = float(cost_mean[-1])
+    next_horizon = horizon
+    if final_cost < task.horizon.grow_below and horizon < context.max_horizon:
+        next_horizon = context.grown_horizon(horizon)
+
+    summary = {
+        "search": search,
+        "n": len(inputs),
+        "horizon": horizon,
+        "next_horizon": next_horizon,
+        "objective": result.objective,
+        "initial_objective": result.initial_objective,
+        "predicted_V": float(cost_mean.sum()),
+        "final_cost_mean": final_cost,
+        "final_cost_std": float(np.sqrt(max(float(prediction.cost_var[-1]), 0.0))),
+        "gp_fit_seconds": fit_seconds,
+        "policy_search_seconds": result.seconds,
+        "prediction_seconds": predict_seconds,
+        "iterations": result.iterations,
+        "evaluations": result.evaluations,
+        "recovered": result.recovered,
+        "winner": result.winner,
+    }
+    run.write_group(
+        f"searches/{search:03d}",
+        {
+            "summary": summary,
+            "model": model_group(model),
+            "policy": policy_group(policy),
+            "prediction": {
+                "state_mean": np.asarray(prediction.state_mean),
+                "state_cov": np.asarray(prediction.state_cov),
+                "cost_mean": cost_mean,
+                "cost_var": np.asarray(prediction.cost_var),
+            },
+            "optimizer": {
+                "objective": result.trace,
+                "restart_objectives": result.restart_objectives,
+                "message": result.message,
+            },
+        },
+    )
+    on_event("search_done", summary)
+    return summary, policy, model.hyperparameters, next_horizon

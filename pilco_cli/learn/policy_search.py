@@ -1,0 +1,179 @@
+"""Policy search (Algorithm 2, line 6): minimise the objective (3.25) over the policy parameters.
+
+The objective and its gradient come from one jit-compiled ``jax.value_and_grad`` over the whole
+horizon (:mod:`pilco_cli.propagate`); the optimiser is SciPy's L-BFGS-B on the flattened
+parameters. Restarts run in two Python threads: one jit call keeps about one core busy, so two
+independent searches nearly double the throughput on two cores.
+
+Recovery from numerical trouble, recorded in :class:`SearchResult`:
+
+- a non-finite objective or gradient at a trial point is reported to L-BFGS-B as a very large value
+  with a zero gradient, so its line search backs off instead of crashing;
+- a search that ends with a non-finite objective, or worse than where it started, returns its
+  starting parameters (``recovered = "kept start"``);
+- restarts from perturbed starting points (``restarts`` > 0) guard against poor local optima.
+"""
+
+from __future__ import annotations
+
+import threading
+import time
+from collections.abc import Callable
+from concurrent.futures import ThreadPoolExecutor
+from typing import Any, NamedTuple
+
+import numpy as np
+import scipy.optimize
+from jax.flatten_util import ravel_pytree
+
+from pilco_cli._jax import jnp
+from pilco_cli.gp.moments import PredictiveGP
+from pilco_cli.policies import PolicyConfig
+from pilco_cli.propagate import PropagationSetup, objective_value_and_grad
+
+_NON_FINITE_PENALTY = 1e10
+
+
+class SearchResult(NamedTuple):
+    """Outcome of one policy search: the best policy over all restarts and what happened."""
+
+    policy: Any
+    objective: float
+    initial_objective: float
+    trace: np.ndarray  # objective after each accepted iteration of the winning search
+    iterations: int
+    evaluations: int
+    restart_objectives: np.ndarray  # final objective of each start (index 0: warm start)
+    winner: int
+    recovered: str  # "" when nothing needed recovering
+    message: str
+    seconds: float
+
+
+class _Objective:
+    """Flattened-parameter view of the jitted objective, counting evaluations (thread-local)."""
+
+    def __init__(self, setup, horizon, exploration, config, dynamics, m0, S0, template):
+        flat, self.unravel = ravel_pytree(template)
+        self.size = flat.shape[0]
+        self.args = (setup, horizon, exploration, config, dynamics, m0, S0)
+        self.evaluations = 0
+
+    def __call__(self, flat: np.ndarray) -> tuple[float, np.ndarray]:
+        setup, horizon, exploration, config, dynamics, m0, S0 = self.args
+        policy = self.unravel(jnp.asarray(flat))
+        value, grad = objective_value_and_grad(
+            setup, horizon, exploration, policy, config, dynamics, m0, S0
+        )
+        self.evaluations += 1
+        value = float(value)
+        grad_flat = np.asarray(ravel_pytree(grad)[0], dtype=np.float64)
+        if not np.isfinite(value) or not np.all(np.isfinite(grad_flat)):
+            return _NON_FINITE_PENALTY, np.zeros_like(grad_flat)
+        return value, grad_flat
+
+
+def _single_search(objective: _Objective, start: np.ndarray, max_iterations: int, on_iteration):
+    trace: list[float] = []
+    start_value, _ = objective(start)
+    last = {"value": start_value}
+
+    def callback(intermediate):
+        value = float(intermediate.fun) if hasattr(intermediate, "fun") else last["value"]
+        trace.append(value)
+        if on_iteration is not None:
+            on_iteration(len(trace), value)
+
+    def fun(flat):
+        value, grad = objective(flat)
+        last["value"] = value
+        return value, grad
+
+    result = scipy.optimize.minimize(
+        fun,
+        start,
+        jac=True,
+        method="L-BFGS-B",
+        callback=callback,
+        options={"maxiter": max_iterations, "maxcor": 20},
+    )
+    return result, start_value, np.asarray(trace, dtype=np.float64)
+
+
+def search_policy(
+    setup: PropagationSetup,
+    horizon: int,
+    exploration: float,
+    start_policy: Any,
+    config: PolicyConfig,
+    dynamics: PredictiveGP,
+    initial_mean: np.ndarray,
+    initial_cov: np.ndarray,
+    *,
+    max_iterations: int,
+    restarts: int,
+    rng: np.random.Generator,
+    perturbation: float = 0.1,
+    on_iteration: Callable[[int, float], None] | None = None,
+) -> SearchResult:
+    """Minimise V (3.25) from ``start_policy`` and from ``restarts`` perturbed copies of it.
+
+    Perturbed starts add N(0, perturbation^2) noise to every flattened parameter, drawn from
+    ``rng``. ``on_iteration(iteration, objective)`` reports the warm-started search's progress.
+    """
+    began = time.perf_counter()
+    m0 = jnp.asarray(initial_mean, dtype=jnp.float64)
+    S0 = jnp.asarray(initial_cov, dtype=jnp.float64)
+    template_flat, _ = ravel_pytree(start_policy)
+    template_flat = np.asarray(template_flat, dtype=np.float64)
+    starts = [template_flat] + [
+        template_flat + perturbation * rng.standard_normal(template_flat.shape)
+        for _ in range(restarts)
+    ]
+
+    lock = threading.Lock()
+
+    def run(index: int):
+        objective = _Objective(setup, horizon, exploration, config, dynamics, m0, S0, start_policy)
+        report = None
+        if index == 0 and on_iteration is not None:
+
+            def report(iteration: int, value: float) -> None:
+                with lock:
+                    on_iteration(iteration, value)
+
+        result, start_value, trace = _single_search(
+            objective, starts[index], max_iterations, report
+        )
+        return result, start_value, trace, objective.evaluations, objective.unravel
+
+    workers = 2 if len(starts) > 1 else 1
+    with ThreadPoolExecutor(max_workers=workers) as pool:
+        outcomes = list(pool.map(run, range(len(starts))))
+
+    finals = np.array(
+        [o[0].fun if np.isfinite(o[0].fun) else np.inf for o in outcomes], dtype=np.float64
+    )
+    winner = int(np.argmin(finals))
+    result, _, trace, _, unravel = outcomes[winner]
+    initial_objective = outcomes[0][1]
+    recovered = ""
+    best_flat = np.asarray(result.x)
+    best_value = float(result.fun)
+    if not np.isfinite(best_value) or best_value >= _NON_FINITE_PENALTY:
+        best_flat, best_value, recovered = template_flat, initial_objective, "kept start"
+    elif best_value > initial_objective:
+        best_flat, best_value, recovered = template_flat, initial_objective, "kept start"
+    return SearchResult(
+        policy=unravel(jnp.asarray(best_flat)),
+        objective=best_value,
+        initial_objective=float(initial_objective),
+        trace=trace,
+        iterations=int(result.nit),
+        evaluations=int(sum(o[3] for o in outcomes)),
+        restart_objectives=finals,
+        winner=winner,
+        recovered=recovered,
+        message=str(result.message),
+        seconds=time.perf_counter() - began,
+    )

@@ -1,0 +1,73 @@
+"""Policies and dynamics models to and from the nested dicts stored in ``/searches/NNN/``.
+
+``policy/``: attribute-like entry ``kind`` ("rbf" | "linear") and one dataset per parameter
+(``centres``, ``pseudo_targets``, ``log_lengthscales`` or ``weights``, ``offset``).
+``model/``: ``inputs`` (n, D), ``targets`` (n, E), ``log_lengthscales`` (E, D),
+``log_signal_std`` (E,), ``log_noise_std`` (E,), ``jitter`` (E,) and, when fitted, the fit's
+``nlml`` and ``iterations`` per output. The model is rebuilt exactly from data and
+hyperparameters.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+
+from pilco_cli import gp
+from pilco_cli.policies import LinearPolicy, RBFPolicy
+
+_POLICY_TYPES = {"rbf": RBFPolicy, "linear": LinearPolicy}
+
+
+def policy_group(policy) -> dict[str, Any]:
+    """The stored form of a policy: its kind and its parameter arrays."""
+    kind = "rbf" if isinstance(policy, RBFPolicy) else "linear"
+    group: dict[str, Any] = {"kind": kind}
+    for name, value in policy._asdict().items():
+        group[name] = np.asarray(value, dtype=np.float64)
+    return group
+
+
+def policy_from_group(group: dict[str, Any]):
+    """Inverse of :func:`policy_group`."""
+    kind = group["kind"]
+    kind = kind.decode() if isinstance(kind, bytes) else str(kind)
+    cls = _POLICY_TYPES[kind]
+    return cls(**{name: np.asarray(group[name], dtype=np.float64) for name in cls._fields})
+
+
+def model_group(model: gp.GPModel) -> dict[str, Any]:
+    """The stored form of a dynamics model: training data, hyperparameters, jitter, fit info."""
+    hyper = model.hyperparameters
+    group: dict[str, Any] = {
+        "inputs": np.asarray(model.inputs),
+        "targets": np.asarray(model.targets),
+        "log_lengthscales": np.asarray(hyper.log_lengthscales),
+        "log_signal_std": np.asarray(hyper.log_signal_std),
+        "log_noise_std": np.asarray(hyper.log_noise_std),
+        "jitter": np.asarray(model.jitter),
+    }
+    if model.fit_info is not None:
+        group["nlml"] = np.asarray(model.fit_info.nlml)
+        group["iterations"] = np.asarray(model.fit_info.iterations)
+        group["jitter_retries"] = np.asarray(model.fit_info.jitter_retries)
+    return group
+
+
+def hyperparameters_from_group(group: dict[str, Any]) -> gp.GPHyperparameters:
+    """The stored log-hyperparameters, for a warm start."""
+    return gp.GPHyperparameters(
+        np.asarray(group["log_lengthscales"]),
+        np.asarray(group["log_signal_std"]),
+        np.asarray(group["log_noise_std"]),
+    )
+
+
+def dynamics_from_group(group: dict[str, Any]) -> gp.GPModel:
+    """The stored dynamics model, rebuilt from its data and hyperparameters."""
+    return gp.build_model(
+        np.asarray(group["inputs"]),
+        np.asarray(group["targets"]),
+        hyperparameters_from_group(group),
+    )

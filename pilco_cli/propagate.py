@@ -1,0 +1,261 @@
+"""Long-term prediction p(x_1), ..., p(x_T) and the policy-search objective (sections 3.4.3-3.4.4).
+
+One step follows Figure 3.8 of the report:
+
+    p(x_{t-1}) -> p(x_{t-1}, sin/cos of its angles)     (appendix A.1, exact moments)
+               -> p(u_{t-1}) = p(u_max sin(pi~(x)))    (policy and squashing, 3.7-3.12)
+               -> p(x_{t-1}, u_{t-1})                  (joint, cross-covariances chained)
+               -> p(Delta x_{t-1})                     (GP moment matching, 2.16-2.28)
+               -> p(x_t) with x_t = x_{t-1} + Delta    (3.3)
+
+All quantities live in one joint Gaussian over the vector ``v = [s, sin(A s), cos(A s), u]``, where
+``s`` is the propagated state (the system's state, followed by the previous action under
+first-order hold, section 3.7.1) and ``A`` selects its angles. Each module returns the covariance
+between its input and its output; the covariance with the rest of ``v`` is obtained, as in the
+report's step 2(b), as ``cov[v, out] = cov[v, in] cov[in, in]^{-1} cov[in, out]``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import NamedTuple
+
+import numpy as np
+
+from pilco_cli._jax import jax, jnp
+from pilco_cli.costs import cost_moments
+from pilco_cli.gp.moments import PredictiveGP, moment_match_core
+from pilco_cli.policies import PolicyConfig, policy_moments
+from pilco_cli.trig import angle_matrix, augment_moments
+
+# Relative regulariser of the small (input x input) covariance solves in the chain rule above. A
+# covariance with an exactly deterministic entry (the previous action at t = 0 under first-order
+# hold) is singular; the entry's cross-covariances are zero too, so the regulariser only decides
+# 0/0 = 0 there and changes the result elsewhere by about this relative amount.
+_CHAIN_JITTER = 1e-12
+
+
+@dataclass(frozen=True)
+class PropagationSetup:
+    """Static description of what is propagated: which entries are angles, what the GP sees.
+
+    Index conventions (all tuples, so that the setup is hashable and can be a static jit argument):
+
+    - ``state_dim`` D: the system's learned state; ``action_dim`` F.
+    - ``first_order_hold``: the propagated state is ``s = [x, u_prev]`` (dimension D + F).
+    - ``angle_indices``: indices into x of the angles; ``v = [s, sin, cos, u]``.
+    - ``policy_inputs``: indices into v the policy sees (non-angle entries of x, then sin, cos).
+    - ``gp_inputs``: indices into v the dynamics GP sees (policy inputs, the previous action
+      under first-order hold, then the action).
+    - ``cost_*``: the cost in coordinates j (section 3.6, eqs. 3.35-3.47): sin/cos of
+      ``cost_angle_combinations @ x``; ``cost_j_indices`` into ``[x, sin, cos]``; matrix ``cost_C``.
+    """
+
+    state_dim: int
+    action_dim: int
+    angle_indices: tuple[int, ...]
+    first_order_hold: bool
+    cost_kind: str
+    cost_width: float
+    cost_angle_combinations: tuple[tuple[float, ...], ...]
+    cost_j_indices: tuple[int, ...]
+    cost_C: tuple[tuple[float, ...], ...]
+    cost_j_target: tuple[float, ...]
+
+    @property
+    def propagated_dim(self) -> int:
+        return self.state_dim + (self.action_dim if self.first_order_hold else 0)
+
+    @property
+    def angle_selector(self) -> np.ndarray:
+        """A with (A s) = the angles of x, as rows of the identity over s."""
+        return angle_matrix(self.propagated_dim, self.angle_indices)
+
+    @property
+    def policy_inputs(self) -> tuple[int, ...]:
+        plain = tuple(i for i in range(self.state_dim) if i not in self.angle_indices)
+        k = len(self.angle_indices)
+        trig = tuple(range(self.propagated_dim, self.propagated_dim + 2 * k))
+        return plain + trig
+
+    @property
+    def action_slice(self) -> tuple[int, ...]:
+        start = self.propagated_dim + 2 * len(self.angle_indices)
+        return tuple(range(start, start + self.action_dim))
+
+    @property
+    def gp_inputs(self) -> tuple[int, ...]:
+        previous = (
+            tuple(range(self.state_dim, self.state_dim + self.action_dim))
+            if self.first_order_hold
+            else ()
+        )
+        return self.policy_inputs + previous + self.action_slice
+
+
+class Prediction(NamedTuple):
+    """Predicted state and cost distributions along the horizon, t = 0..T."""
+
+    state_mean: jnp.ndarray  # (T+1, Ds)
+    state_cov: jnp.ndarray  # (T+1, Ds, Ds)
+    cost_mean: jnp.ndarray  # (T+1,)
+    cost_var: jnp.ndarray  # (T+1,)
+
+
+def _chain(cov_all_in: jnp.ndarray, cov_in: jnp.ndarray, cov_in_out: jnp.ndarray) -> jnp.ndarray:
+    """cov[v, out] = cov[v, in] cov[in]^{-1} cov[in, out] (report section 3.4.3, step 2(b))."""
+    dim = cov_in.shape[0]
+    scale = jnp.maximum(jnp.max(jnp.abs(jnp.diag(cov_in))), 1e-300)
+    regularised = cov_in + _CHAIN_JITTER * scale * jnp.eye(dim)
+    return cov_all_in @ jnp.linalg.solve(regularised, cov_in_out)
+
+
+def _symmetrise(matrix: jnp.ndarray) -> jnp.ndarray:
+    return 0.5 * (matrix + matrix.T)
+
+
+def _state_cost(setup: PropagationSetup, mean: jnp.ndarray, cov: jnp.ndarray):
+    d = setup.state_dim
+    return cost_moments(
+        setup.cost_kind,
+        mean[:d],
+        cov[:d, :d],
+        jnp.asarray(setup.cost_angle_combinations, dtype=jnp.float64).reshape(-1, d),
+        setup.cost_j_indices,
+        jnp.asarray(setup.cost_C, dtype=jnp.float64),
+        jnp.asarray(setup.cost_j_target, dtype=jnp.float64),
+        setup.cost_width,
+    )
+
+
+def state_action_joint(
+    setup: PropagationSetup,
+    policy,
+    policy_config: PolicyConfig,
+    mean: jnp.ndarray,
+    cov: jnp.ndarray,
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """p(s) -> the joint Gaussian of v = [s, sin(A s), cos(A s), u] (Figure 3.8, steps 1-2)."""
+    # 1. Trigonometric augmentation (appendix A.1), exact moments.
+    v_mean, v_cov, _ = augment_moments(mean, cov, jnp.asarray(setup.angle_selector))
+    # 2. The policy on its inputs (3.7-3.12), then its covariance with the rest of v.
+    p_idx = jnp.asarray(setup.policy_inputs)
+    p_cov = v_cov[jnp.ix_(p_idx, p_idx)]
+    u_mean, u_cov, cov_p_u = policy_moments(policy, policy_config, v_mean[p_idx], p_cov)
+    cov_v_u = _chain(v_cov[:, p_idx], p_cov, cov_p_u)
+    v_mean = jnp.concatenate([v_mean, u_mean])
+    v_cov = jnp.block([[v_cov, cov_v_u], [cov_v_u.T, _symmetrise(u_cov)]])
+    return v_mean, v_cov
+
+
+def successor_state(
+    setup: PropagationSetup,
+    dynamics: PredictiveGP,
+    v_mean: jnp.ndarray,
+    v_cov: jnp.ndarray,
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """Joint p(v) -> p(s_t) through the dynamics GP (Figure 3.8, steps 3-4; eqs. 2.16-2.28, 3.3).
+
+    x_t = x_{t-1} + Delta; under first-order hold the new previous action is u_{t-1}.
+    """
+    d, f, ds = setup.state_dim, setup.action_dim, setup.propagated_dim
+    g_idx = jnp.asarray(setup.gp_inputs)
+    g_cov = v_cov[jnp.ix_(g_idx, g_idx)]
+    delta_mean, delta_cov, cov_g_delta = moment_match_core(dynamics, v_mean[g_idx], g_cov)
+    cov_v_delta = _chain(v_cov[:, g_idx], g_cov, cov_g_delta)
+
+    # s_t = G v + H Delta.
+    select = np.zeros((ds, v_mean.shape[0]))
+    select[np.arange(d), np.arange(d)] = 1.0
+    if setup.first_order_hold:
+        select[d + np.arange(f), np.asarray(setup.action_slice)] = 1.0
+    add = np.zeros((ds, d))
+    add[np.arange(d), np.arange(d)] = 1.0
+    select, add = jnp.asarray(select), jnp.asarray(add)
+
+    new_mean = select @ v_mean + add @ delta_mean
+    cross = select @ cov_v_delta @ add.T
+    new_cov = select @ v_cov @ select.T + add @ delta_cov @ add.T + cross + cross.T
+    return new_mean, _symmetrise(new_cov)
+
+
+def propagation_step(
+    setup: PropagationSetup,
+    policy,
+    policy_config: PolicyConfig,
+    dynamics: PredictiveGP,
+    mean: jnp.ndarray,
+    cov: jnp.ndarray,
+) -> tuple[jnp.ndarray, jnp.ndarray]:
+    """p(s_{t-1}) = N(mean, cov) -> p(s_t), the four steps of Figure 3.8 (section 3.4.3)."""
+    v_mean, v_cov = state_action_joint(setup, policy, policy_config, mean, cov)
+    return successor_state(setup, dynamics, v_mean, v_cov)
+
+
+def predict_trajectory(
+    setup: PropagationSetup,
+    horizon: int,
+    policy,
+    policy_config: PolicyConfig,
+    dynamics: PredictiveGP,
+    initial_mean: jnp.ndarray,
+    initial_cov: jnp.ndarray,
+) -> Prediction:
+    """The long-term prediction p(s_0), ..., p(s_T) and the cost moments of each (3.2, 3.20-3.24).
+
+    The scan body is checkpointed: memory stays flat in the horizon at about the same speed.
+    """
+
+    @jax.checkpoint
+    def body(carry, _):
+        mean, cov = carry
+        new_mean, new_cov = propagation_step(setup, policy, policy_config, dynamics, mean, cov)
+        cost_mean, cost_var = _state_cost(setup, new_mean, new_cov)
+        return (new_mean, new_cov), (new_mean, new_cov, cost_mean, cost_var)
+
+    initial_mean = jnp.asarray(initial_mean, dtype=jnp.float64)
+    initial_cov = jnp.asarray(initial_cov, dtype=jnp.float64)
+    _, (means, covs, cost_means, cost_vars) = jax.lax.scan(
+        body, (initial_mean, initial_cov), None, length=horizon
+    )
+    c0_mean, c0_var = _state_cost(setup, initial_mean, initial_cov)
+    return Prediction(
+        state_mean=jnp.concatenate([initial_mean[None], means]),
+        state_cov=jnp.concatenate([initial_cov[None], covs]),
+        cost_mean=jnp.concatenate([c0_mean[None], cost_means]),
+        cost_var=jnp.concatenate([c0_var[None], cost_vars]),
+    )
+
+
+def objective_from_prediction(prediction: Prediction, exploration: float) -> jnp.ndarray:
+    """V = sum_{t=0}^T E[c(x_t)] + b sigma[c(x_t)] (3.25)."""
+    std = jnp.sqrt(jnp.maximum(prediction.cost_var, 0.0) + 1e-300)
+    return jnp.sum(prediction.cost_mean + exploration * std)
+
+
+def policy_objective(
+    setup: PropagationSetup,
+    horizon: int,
+    exploration: float,
+    policy,
+    policy_config: PolicyConfig,
+    dynamics: PredictiveGP,
+    initial_mean: jnp.ndarray,
+    initial_cov: jnp.ndarray,
+) -> jnp.ndarray:
+    """The objective (3.25) of a policy under the dynamics model, from p(s_0)."""
+    prediction = predict_trajectory(
+        setup, horizon, policy, policy_config, dynamics, initial_mean, initial_cov
+    )
+    return objective_from_prediction(prediction, exploration)
+
+
+# Compiled once per (setup, horizon, exploration, policy config, policy structure, padded size):
+# everything static is hashable; arrays are traced.
+objective_value_and_grad = jax.jit(
+    jax.value_and_grad(policy_objective, argnums=3), static_argnums=(0, 1, 2, 4)
+)
+"""(setup, horizon, b, policy, config, dynamics, m0, S0) -> (V, dV/dpolicy); jit-compiled."""
+
+predict_trajectory_jit = jax.jit(predict_trajectory, static_argnums=(0, 1, 3))
+"""Jit-compiled :func:`predict_trajectory` (setup, horizon, policy config static)."""

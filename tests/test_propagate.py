@@ -1,0 +1,204 @@
+"""Long-term prediction: one step against Monte Carlo of the moment-matched chain, layer by layer,
+and the objective's gradient against central finite differences.
+
+Monte Carlo is taken stage by stage from the Gaussian the previous stage produced (the note in
+shared/notes/jax-performance.md: the Gaussian approximation of a whole step differs from the true
+non-Gaussian distribution by about 5 %; that is the method, not a bug). Given a jointly Gaussian
+input, every stage is exact, so each must agree with sampling to within Monte Carlo error.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from jax.flatten_util import ravel_pytree
+
+from pilco_cli import gp
+from pilco_cli._jax import jax, jnp
+from pilco_cli.policies import (
+    PolicyConfig,
+    init_rbf_policy,
+    preliminary_actions,
+    preliminary_moments,
+)
+from pilco_cli.propagate import (
+    PropagationSetup,
+    objective_value_and_grad,
+    policy_objective,
+    predict_trajectory,
+    state_action_joint,
+    successor_state,
+)
+
+SAMPLES = 200_000
+
+
+def _setup(first_order_hold: bool = False) -> PropagationSetup:
+    return PropagationSetup(
+        state_dim=4,
+        action_dim=1,
+        angle_indices=(3,),
+        first_order_hold=first_order_hold,
+        cost_kind="saturating",
+        cost_width=0.25,
+        cost_angle_combinations=((0.0, 0.0, 0.0, 1.0),),
+        cost_j_indices=(0, 4, 5),
+        cost_C=((1.0, 0.6, 0.0), (0.0, 0.0, 0.6)),
+        cost_j_target=(0.0, 0.0, -1.0),
+    )
+
+
+def _dynamics(setup: PropagationSetup, n: int, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    dim = len(setup.gp_inputs)
+    inputs = rng.normal(size=(n, dim))
+    targets = 0.3 * np.stack(
+        [
+            np.sin(inputs[:, 0] + inputs[:, -1]),
+            np.cos(inputs[:, 1]) * inputs[:, 2],
+            0.5 * np.tanh(inputs[:, 3] - inputs[:, -1]),
+            np.sin(inputs[:, 4]),
+        ],
+        axis=1,
+    )
+    hyper = gp.GPHyperparameters(
+        np.log(np.full((4, dim), 1.2)), np.log(np.full(4, 0.4)), np.log(np.full(4, 0.05))
+    )
+    return gp.predictive(gp.build_model(inputs, targets, hyper))
+
+
+def _policy(setup: PropagationSetup, seed: int = 1):
+    rng = np.random.default_rng(seed)
+    dp = len(setup.policy_inputs)
+    policy = init_rbf_policy(rng, 12, np.zeros(dp), np.eye(dp), setup.action_dim)
+    # Larger pseudo-targets than the initialisation's so that the policy is far from linear.
+    policy = policy._replace(pseudo_targets=rng.normal(size=policy.pseudo_targets.shape))
+    return policy, PolicyConfig(u_max=(3.0,) * setup.action_dim)
+
+
+def _assert_moments(samples: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> None:
+    """Mean and covariance within 5 Monte Carlo standard errors (estimated from the samples)."""
+    count = len(samples)
+    sample_mean = samples.mean(axis=0)
+    centred = samples - sample_mean
+    sample_cov = centred.T @ centred / (count - 1)
+    mean_error = centred.std(axis=0) / np.sqrt(count)
+    assert np.all(np.abs(mean - sample_mean) <= 5 * mean_error + 1e-12)
+    products = centred[:, :, None] * centred[:, None, :]
+    cov_error = products.std(axis=0) / np.sqrt(count)
+    assert np.all(np.abs(cov - sample_cov) <= 5 * cov_error + 1e-12)
+
+
+@pytest.mark.parametrize("first_order_hold", [False, True])
+def test_one_step_agrees_with_monte_carlo_of_each_stage(first_order_hold: bool) -> None:
+    setup = _setup(first_order_hold)
+    dynamics = _dynamics(setup, 40)
+    policy, config = _policy(setup)
+    ds = setup.propagated_dim
+    rng = np.random.default_rng(7)
+    root = rng.normal(size=(ds, ds)) * 0.25
+    mean = rng.normal(size=ds) * 0.5
+    cov = root @ root.T + 0.05 * np.eye(ds)
+
+    # Stage 1-2: p(s) -> joint p(s, sin, cos, u). Sample s exactly, apply trig and the policy.
+    v_mean, v_cov = (np.asarray(a) for a in state_action_joint(setup, policy, config, mean, cov))
+    s = rng.multivariate_normal(mean, cov, SAMPLES)
+    angles = s[:, list(setup.angle_indices)]
+    z = np.hstack([s, np.sin(angles), np.cos(angles)])
+    # The policy acts on a Gaussian approximation of its input (the chain's own assumption): draw
+    # the inputs and the rest of v jointly from the Gaussian of stage 1.
+    z_mean, z_cov = v_mean[: z.shape[1]], v_cov[: z.shape[1], : z.shape[1]]
+    _assert_moments(z, z_mean, z_cov)
+    z_gauss = rng.multivariate_normal(z_mean, z_cov, SAMPLES)
+    inputs = list(setup.policy_inputs)
+    # Stage 2a: the preliminary (unsquashed) RBF policy on the Gaussian z is exact.
+    pre_mean, pre_cov, pre_cross = (
+        np.asarray(a)
+        for a in preliminary_moments(
+            policy, config, jnp.asarray(z_mean[inputs]), jnp.asarray(z_cov[np.ix_(inputs, inputs)])
+        )
+    )
+    pre = np.asarray(preliminary_actions(policy, config, jnp.asarray(z_gauss[:, inputs])))
+    cross_z_pre = z_cov[:, inputs] @ np.linalg.solve(z_cov[np.ix_(inputs, inputs)], pre_cross)
+    joint_mean = np.concatenate([z_mean, pre_mean])
+    joint_cov = np.block([[z_cov, cross_z_pre], [cross_z_pre.T, pre_cov]])
+    _assert_moments(np.hstack([z_gauss, pre]), joint_mean, joint_cov)
+    # Stage 2b: the sine squashing (3.7) of the Gaussian approximation of (z, u~).
+    joint = rng.multivariate_normal(joint_mean, joint_cov, SAMPLES)
+    u = np.asarray(config.u_max) * np.sin(joint[:, z.shape[1] :])
+    _assert_moments(np.hstack([joint[:, : z.shape[1]], u]), v_mean, v_cov)
+
+    # Stage 3-4: Gaussian v -> s' = G v + H Delta, Delta ~ GP at the GP inputs of v.
+    new_mean, new_cov = (np.asarray(a) for a in successor_state(setup, dynamics, v_mean, v_cov))
+    v = rng.multivariate_normal(v_mean, v_cov, SAMPLES)
+    latent_mean, latent_var = gp.predict_core(dynamics, jnp.asarray(v[:, list(setup.gp_inputs)]))
+    delta = np.asarray(latent_mean) + np.sqrt(np.asarray(latent_var)) * rng.standard_normal(
+        latent_mean.shape
+    )
+    successor = v[:, : setup.state_dim] + delta
+    if first_order_hold:
+        successor = np.hstack([successor, v[:, list(setup.action_slice)]])
+    _assert_moments(successor, new_mean, new_cov)
+
+
+def test_objective_gradient_matches_central_differences() -> None:
+    setup = _setup()
+    dynamics = _dynamics(setup, 25, seed=3)
+    policy, config = _policy(setup, seed=4)
+    m0 = np.array([0.0, 0.0, 0.0, 0.3])
+    S0 = 0.02 * np.eye(4)
+    horizon, exploration = 4, -0.2
+    value, grad = objective_value_and_grad(
+        setup, horizon, exploration, policy, config, dynamics, m0, S0
+    )
+    flat, unravel = ravel_pytree(policy)
+    grad_flat = np.asarray(ravel_pytree(grad)[0])
+
+    objective = jax.jit(
+        lambda p: policy_objective(
+            setup, horizon, exploration, unravel(p), config, dynamics, m0, S0
+        )
+    )
+    assert np.isclose(float(objective(flat)), float(value), rtol=1e-12)
+    rng = np.random.default_rng(0)
+    for index in rng.choice(flat.size, size=25, replace=False):
+        step = 1e-5 * max(1.0, abs(float(flat[index])))
+        plus = float(objective(flat.at[index].add(step)))
+        minus = float(objective(flat.at[index].add(-step)))
+        numeric = (plus - minus) / (2 * step)
+        assert np.isclose(grad_flat[index], numeric, rtol=1e-6, atol=1e-9), index
+
+
+def test_padding_the_training_set_is_exact() -> None:
+    setup = _setup()
+    policy, config = _policy(setup)
+    inputs_model = _dynamics(setup, 33)
+    padded = inputs_model._replace(
+        inputs=jnp.pad(inputs_model.inputs, ((0, 17), (0, 0))),
+        beta=jnp.pad(inputs_model.beta, ((0, 0), (0, 17))),
+        inv_gram=jnp.pad(inputs_model.inv_gram, ((0, 0), (0, 17), (0, 17))),
+    )
+    m0, S0 = np.zeros(4), 0.01 * np.eye(4)
+    a = predict_trajectory(setup, 6, policy, config, inputs_model, m0, S0)
+    b = predict_trajectory(setup, 6, policy, config, padded, m0, S0)
+    np.testing.assert_allclose(np.asarray(a.cost_mean), np.asarray(b.cost_mean), rtol=1e-11)
+    np.testing.assert_allclose(
+        np.asarray(a.state_cov), np.asarray(b.state_cov), rtol=1e-9, atol=1e-14
+    )
+
+
+def test_prediction_starts_at_the_initial_distribution_and_costs_are_valid() -> None:
+    setup = _setup()
+    dynamics = _dynamics(setup, 30)
+    policy, config = _policy(setup)
+    m0, S0 = np.zeros(4), 0.01 * np.eye(4)
+    prediction = predict_trajectory(setup, 5, policy, config, dynamics, m0, S0)
+    assert prediction.state_mean.shape == (6, 4)
+    assert prediction.state_cov.shape == (6, 4, 4)
+    np.testing.assert_allclose(np.asarray(prediction.state_mean[0]), m0)
+    np.testing.assert_allclose(np.asarray(prediction.state_cov[0]), S0)
+    costs = np.asarray(prediction.cost_mean)
+    assert np.all((costs >= 0) & (costs <= 1))
+    assert np.all(np.asarray(prediction.cost_var) >= -1e-12)
+    for cov in np.asarray(prediction.state_cov):
+        assert np.all(np.linalg.eigvalsh(cov) > -1e-10)
