@@ -175,11 +175,13 @@ def test_moment_gradients_match_central_differences(kind):
         jnp.asarray(rng.normal(size=(2, 2))),
         jnp.asarray(rng.normal(size=(3, 2))),
     )
-    flat, unravel = ravel_pytree(policy)
+    # Differentiated w.r.t. every policy field and the input moments (propagation needs both).
+    flat, unravel = ravel_pytree((policy, mean, cov))
 
     @jax.jit
     def objective(flat_parameters):
-        u_mean, u_cov, u_cross = policy_moments(unravel(flat_parameters), CONFIG, mean, cov)
+        parameters, input_mean, input_cov = unravel(flat_parameters)
+        u_mean, u_cov, u_cross = policy_moments(parameters, CONFIG, input_mean, input_cov)
         return (
             mean_weights @ u_mean + jnp.sum(cov_weights * u_cov) + jnp.sum(cross_weights * u_cross)
         )
