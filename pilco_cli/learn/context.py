@@ -112,7 +112,7 @@ def build_context(task: Task, seed: int | None = None) -> LearningContext:
     system = get_system(task.system.kind)
     params = task.system_params(system.params_type)
     layout = system.layout
-    learned_names = task.learned_state_names(layout)
+    learned_names = task.model.learned_state
     learned_indices = tuple(layout.index(name) for name in learned_names)
     angle_indices = tuple(
         position for position, name in enumerate(learned_names) if name in layout.angle_names

@@ -88,7 +88,7 @@ def interact(context: LearningContext, controller, steps: int, rng: np.random.Ge
         steps,
         context.dt,
         context.task.control.hold,
-        np.asarray(context.task.measurement_noise_std(context.system.layout), dtype=np.float64),
+        np.asarray(context.task.measurement_noise, dtype=np.float64),
         rng,
         abort=abort_condition(context),
     )
@@ -107,7 +107,8 @@ def _store_rollout(run: RunDirectory, context, rollouts, kind: str, search: int)
     )
 
 
-def _rollout_cost(context: LearningContext, states: np.ndarray) -> np.ndarray:
+def rollout_cost(context: LearningContext, states: np.ndarray) -> np.ndarray:
+    """The incurred immediate cost c(x) (3.18 or 3.29) of system states (..., D_sys)."""
     from pilco_cli.costs import immediate_cost
 
     setup = context.setup
@@ -169,7 +170,7 @@ def _apply_policy(context, run, policy, search: int, horizon: int, on_event: Eve
     result = interact(context, make_controller(context, policy), horizon, rng)
     index = _store_rollout(run, context, result, "policy", search)
     length = int(result.length[0])
-    cost = _rollout_cost(context, result.states[0, : length + 1])
+    cost = rollout_cost(context, result.states[0, : length + 1])
     on_event(
         "policy_rollout",
         {

@@ -1,0 +1,299 @@
+"""Figures and a markdown summary of a run, as in section 3.7 of the report (PNG files).
+
+- ``distance_histogram.png`` (Fig. 3.14): per time step, the share of test rollouts whose tip
+  distance d(x_t) falls in each of the task's distance bins (stacked bars);
+- ``cost_quantiles.png`` (Fig. 3.15): median and alpha / 1-alpha quantiles (alpha = 0.1) of the
+  predicted immediate cost (a Gaussian with the predicted mean and variance, clipped to [0, 1],
+  footnote 23) against those of the empirical immediate cost;
+- ``learning_progress.png`` (Fig. 3.16): for every policy search, the predicted cost (mean and
+  95 % error bars) and the cost incurred by the trial that applied the policy;
+- ``summary.md``: the table of Table 3.2 and the per-search figures.
+"""
+
+from __future__ import annotations
+
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from pilco_cli.errors import PilcoUserError
+from pilco_cli.store import RunDirectory
+
+ALPHA = 0.1
+_BIN_COLOURS = ("black", "tab:red", "gold", "0.6", "0.8", "0.9")
+
+
+def _pyplot():
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    return plt
+
+
+def distance_shares(distance: np.ndarray, bins: tuple[float, ...]) -> np.ndarray:
+    """(len(bins)+1, steps+1) shares of rollouts with d in (b_{k-1}, b_k]; aborted (NaN) -> last."""
+    edges = np.asarray(bins, dtype=np.float64)
+    category = np.where(np.isnan(distance), len(edges), np.searchsorted(edges, distance))
+    return np.stack([np.mean(category == k, axis=0) for k in range(len(edges) + 1)])
+
+
+def _bin_labels(bins: tuple[float, ...]) -> list[str]:
+    cm = [f"{100 * b:g} cm" for b in bins]
+    labels = [f"d ≤ {cm[0]}"]
+    labels += [f"{cm[k - 1]} < d ≤ {cm[k]}" for k in range(1, len(bins))]
+    labels.append(f"d > {cm[-1]}")
+    return labels
+
+
+def plot_distance_histogram(distance, bins, dt: float, path: Path, until: float | None = None):
+    """Fig. 3.14: stacked bars of the distance categories over time."""
+    plt = _pyplot()
+    shares = distance_shares(distance, bins)
+    times = np.arange(distance.shape[1]) * dt
+    if until is not None:
+        keep = times <= until + 1e-9
+        times, shares = times[keep], shares[:, keep]
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    bottom = np.zeros_like(times)
+    for k, label in enumerate(_bin_labels(bins)):
+        ax.bar(
+            times,
+            100 * shares[k],
+            width=0.8 * dt,
+            bottom=100 * bottom,
+            label=label,
+            color=_BIN_COLOURS[k % len(_BIN_COLOURS)],
+            edgecolor="none",
+        )
+        bottom = bottom + shares[k]
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("rollouts (%)")
+    ax.set_ylim(0, 100)
+    ax.set_title(f"Distance of the tip to the target, {distance.shape[0]} rollouts")
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def gaussian_cost_quantiles(mean: np.ndarray, var: np.ndarray, alpha: float = ALPHA):
+    """(lower, median, upper) of N(mean, var) clipped to [0, 1] (footnote 23)."""
+    from scipy.stats import norm
+
+    std = np.sqrt(np.maximum(var, 0.0))
+    z = norm.ppf(1 - alpha)
+    return tuple(np.clip(mean + s * z * std, 0.0, 1.0) for s in (-1.0, 0.0, 1.0))
+
+
+def plot_cost_quantiles(pred_mean, pred_var, empirical, dt: float, path: Path) -> None:
+    """Fig. 3.15: predicted versus empirical immediate-cost median and quantiles."""
+    plt = _pyplot()
+    times = np.arange(len(pred_mean)) * dt
+    low, mid, high = gaussian_cost_quantiles(pred_mean, pred_var)
+    e_low, e_mid, e_high = np.quantile(empirical, [ALPHA, 0.5, 1 - ALPHA], axis=0)
+    fig, ax = plt.subplots(figsize=(9, 4.5))
+    ax.fill_between(
+        times,
+        e_low,
+        e_high,
+        color="tab:red",
+        alpha=0.25,
+        label=f"empirical {ALPHA:g}-{1 - ALPHA:g} quantiles",
+    )
+    ax.plot(times, e_mid, color="tab:red", lw=2, label="empirical median")
+    ax.plot(times, mid, color="tab:blue", lw=2, label="predicted median")
+    ax.plot(
+        times, low, color="tab:blue", ls="--", label=f"predicted {ALPHA:g}-{1 - ALPHA:g} quantiles"
+    )
+    ax.plot(times, high, color="tab:blue", ls="--")
+    ax.set_xlabel("time (s)")
+    ax.set_ylabel("immediate cost")
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title(f"Predicted and empirical immediate cost, {empirical.shape[0]} rollouts")
+    ax.legend(loc="upper right", frameon=False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def plot_learning_progress(searches: list[dict[str, Any]], dt: float, path: Path) -> None:
+    """Fig. 3.16: predicted cost (mean, 95 % error bars) and the next trial's incurred cost."""
+    plt = _pyplot()
+    count = len(searches)
+    columns = min(4, count)
+    rows = math.ceil(count / columns)
+    fig, axes = plt.subplots(
+        rows, columns, figsize=(3.4 * columns, 2.6 * rows), squeeze=False, sharey=True
+    )
+    for ax in axes.ravel()[count:]:
+        ax.axis("off")
+    for ax, search in zip(axes.ravel(), searches, strict=False):
+        mean, var = search["cost_mean"], search["cost_var"]
+        times = np.arange(len(mean)) * dt
+        error = 2 * np.sqrt(np.maximum(var, 0.0))
+        ax.errorbar(
+            times,
+            mean,
+            yerr=error,
+            color="tab:blue",
+            lw=1.2,
+            elinewidth=0.6,
+            label="predicted (±2σ)",
+        )
+        incurred = search.get("incurred")
+        if incurred is not None:
+            ax.plot(np.arange(len(incurred)) * dt, incurred, color="c", lw=1.5, label="incurred")
+        ax.axhline(0.0, color="k", ls="--", lw=0.6)
+        ax.set_title(
+            f"search {search['index'] + 1}: {search['experience']:.1f} s experience", fontsize=9
+        )
+        ax.set_ylim(-0.1, 1.2)
+        ax.set_xlabel("time (s)", fontsize=8)
+        ax.set_ylabel("immediate cost", fontsize=8)
+        ax.tick_params(labelsize=7)
+    axes.ravel()[0].legend(loc="lower left", fontsize=7, frameon=False)
+    fig.suptitle("Predicted cost and cost of the next trial, per policy search")
+    fig.tight_layout()
+    fig.savefig(path, dpi=110)
+    plt.close(fig)
+
+
+def _format(value: Any, unit: str = "", percent: bool = False) -> str:
+    if value is None or value == "":
+        return "n/a"
+    if percent:
+        return f"{100 * float(value):.1f} %"
+    return f"{float(value):.4g}{unit}"
+
+
+def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
+    """The rows of Table 3.2 from an evaluation summary."""
+    learned = "n/a"
+    if summary.get("learned_after_s") is not None:
+        learned = (
+            f"after {summary['learned_after_s']:.1f} s ({summary['learned_after_trials']} trials)"
+        )
+    return [
+        ("interaction time", _format(summary["interaction_time_s"], " s")),
+        ("task learned (negligible error bars)", learned),
+        (
+            "every later trial succeeds from trial",
+            _format(summary.get("all_trials_successful_from")),
+        ),
+        ("failure rate", _format(summary["failure_rate"], percent=True)),
+        ("success rate", _format(summary["success_rate"], percent=True)),
+        ("V(x0) predicted", _format(summary["V_predicted"])),
+        ("V(x0) empirical", _format(summary["V_empirical"])),
+        ("test rollouts", str(summary["rollouts"])),
+    ]
+
+
+def write_report(run: RunDirectory, out: Path) -> list[Path]:
+    """Write the figures and ``summary.md`` of an evaluated run into ``out``; returns the paths."""
+    from pilco_cli.evaluate import run_context
+    from pilco_cli.learn.loop import rollout_cost
+
+    if not run.has_group("evaluation"):
+        raise PilcoUserError(
+            "the run has not been evaluated",
+            where=str(run.path),
+            fix="run `pilco evaluate` on it first",
+        )
+    context = run_context(run)
+    task = context.task
+    evaluation = run.read_group("evaluation")
+    summary = json.loads(str(evaluation["summary_json"]))
+    out.mkdir(parents=True, exist_ok=True)
+    written = []
+
+    path = out / "distance_histogram.png"
+    plot_distance_histogram(
+        evaluation["distance"], tuple(task.evaluation.distance_bins), context.dt, path
+    )
+    written.append(path)
+
+    path = out / "cost_quantiles.png"
+    plot_cost_quantiles(
+        evaluation["predicted_cost_mean"],
+        evaluation["predicted_cost_var"],
+        evaluation["cost"],
+        context.dt,
+        path,
+    )
+    written.append(path)
+
+    rollouts = run.rollouts()
+    by_search = {r.policy_search: r for r in rollouts if r.kind == "policy"}
+    experience = 0.0
+    consumed = 0
+    searches = []
+    for name in run.group_names("searches"):
+        index = int(name)
+        group = run.read_group(f"searches/{name}")
+        while consumed < len(rollouts) and (
+            rollouts[consumed].kind == "random" or rollouts[consumed].policy_search < index
+        ):
+            experience += len(rollouts[consumed].actions) * rollouts[consumed].dt
+            consumed += 1
+        trial = by_search.get(index)
+        incurred = None
+        if trial is not None:
+            incurred = rollout_cost(context, trial.states)
+        searches.append(
+            {
+                "index": index,
+                "experience": experience,
+                "cost_mean": group["prediction"]["cost_mean"],
+                "cost_var": group["prediction"]["cost_var"],
+                "incurred": incurred,
+                "summary": group["summary"],
+            }
+        )
+    path = out / "learning_progress.png"
+    plot_learning_progress(searches, context.dt, path)
+    written.append(path)
+
+    lines = [
+        f"# {task.name}: evaluation of run `{run.path.name}`",
+        "",
+        f"Policy of search {summary['search'] + 1}, tested on {summary['rollouts']} rollouts "
+        f"of {summary['evaluation_duration_s']:g} s from p(x0).",
+        "",
+        "| quantity | value |",
+        "| --- | --- |",
+    ]
+    lines += [f"| {name} | {value} |" for name, value in summary_rows(summary)]
+    lines += [
+        "",
+        "## Policy searches",
+        "",
+        "| search | training points | horizon (steps) | predicted V | final cost mean ± std "
+        "| GP fit (s) | policy search (s) |",
+        "| --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for s in searches:
+        row = s["summary"]
+        lines.append(
+            f"| {s['index'] + 1} | {int(row['n'])} | {int(row['horizon'])} | "
+            f"{float(row['predicted_V']):.3f} | {float(row['final_cost_mean']):.3f} ± "
+            f"{float(row['final_cost_std']):.3f} | {float(row['gp_fit_seconds']):.1f} | "
+            f"{float(row['policy_search_seconds']):.1f} |"
+        )
+    lines += [
+        "",
+        "![distance histogram](distance_histogram.png)",
+        "",
+        "![cost quantiles](cost_quantiles.png)",
+        "",
+        "![learning progress](learning_progress.png)",
+        "",
+    ]
+    path = out / "summary.md"
+    path.write_text("\n".join(lines))
+    written.append(path)
+    return written
