@@ -29,7 +29,7 @@ from pilco_cli.spec.system_params import (
     UnicycleSystem,
 )
 from pilco_cli.spec.task import Task
-from pilco_cli.spec.units import duration_to_steps, grown_horizon_steps
+from pilco_cli.spec.units import duration_to_steps
 
 __all__ = [
     "CartdoubleSystem",
@@ -52,7 +52,6 @@ __all__ = [
     "UnicycleSystem",
     "dump_task",
     "duration_to_steps",
-    "grown_horizon_steps",
     "load_task",
     "parse_task",
     "task_from_data",

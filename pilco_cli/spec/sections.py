@@ -13,6 +13,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, model_serializer, model_validator
 
+from pilco_cli.layouts import StateLayout
 from pilco_cli.spec._base import (
     FieldError,
     NonNegativeInteger,
@@ -105,6 +106,10 @@ class InitialStateSpec(SpecModel):
         unit="state unit^2",
     )
 
+    def covariance_matrix(self) -> np.ndarray:
+        """Sigma_0 as a float64 (D, D) array."""
+        return self.covariance.matrix()
+
 
 class _CostFields(SpecModel):
     kind: Literal["saturating", "quadratic"] = spec_field(description="Cost kind.")
@@ -123,6 +128,11 @@ class _CostFields(SpecModel):
         "entries. Default: the upright target of the report's tables C.1-C.4.",
         unit="state units",
     )
+
+    def target_values(self, layout: StateLayout) -> tuple[float | None, ...]:
+        """The target per entry of ``layout`` (``None``: don't care)."""
+        _check_length("cost.target", self.target, layout)
+        return self.target
 
 
 class SaturatingCost(_CostFields):
@@ -167,22 +177,30 @@ class RbfPolicy(SpecModel):
     basis_functions: PositiveInteger = spec_field(
         description="Number N of Gaussian basis functions (pseudo-training points)."
     )
-    signal_std: PositiveNumber | None = spec_field(
-        None,
-        description="Fixed signal standard deviation of the preliminary policy; null: learned "
-        "with the other policy parameters (section 3.5.1).",
+    signal_std: PositiveNumber = spec_field(
+        1.0,
+        description="Signal standard deviation (kernel amplitude) of the RBF network, fixed "
+        "during the policy search.",
     )
-    noise_std: PositiveNumber | None = spec_field(
-        None,
-        description="Fixed noise standard deviation sigma_pi of the pseudo-targets; null: "
-        "learned with the other policy parameters (section 3.5.1).",
+    noise_std: PositiveNumber = spec_field(
+        0.01,
+        description="Noise standard deviation sigma_pi of the pseudo-targets, fixed during the "
+        "policy search; keeps the network's Gram matrix well conditioned.",
     )
+
+    def fixed_settings(self) -> dict[str, float]:
+        """Keyword arguments of :class:`pilco_cli.policies.PolicyConfig` besides ``u_max``."""
+        return {"signal_std": self.signal_std, "noise_std": self.noise_std}
 
 
 class LinearPolicy(SpecModel):
     """Linear policy Psi x + nu squashed through the sine (report eq. 3.9)."""
 
     kind: Literal["linear"] = spec_field(description="Policy kind.")
+
+    def fixed_settings(self) -> dict[str, float]:
+        """Keyword arguments of :class:`pilco_cli.policies.PolicyConfig` besides ``u_max``."""
+        return {}
 
 
 PolicySpec = Annotated[RbfPolicy | LinearPolicy, Field(discriminator="kind")]
@@ -233,22 +251,27 @@ class ModelSpec(SpecModel):
     noise_std_floor: PositiveNumber = spec_field(
         1e-4,
         description="Lower bound on each GP's noise standard deviation.",
-        unit="state units",
+        unit="target units",
     )
-    max_snr: PositiveNumber = spec_field(
+    max_signal_to_noise: PositiveNumber = spec_field(
         500.0,
-        description="Signal-to-noise ratio (signal std / noise std) above which a barrier "
+        description="Signal-to-noise ratio (signal std / noise std) near which a barrier "
         "penalises the GP's marginal likelihood.",
     )
-    max_length_scale: PositiveNumber = spec_field(
-        1000.0,
-        description="Length-scale, in standard deviations of the training inputs, above which "
-        "a barrier penalises the GP's marginal likelihood.",
-    )
-    barrier_power: PositiveInteger = spec_field(
-        30, description="Power p of the barrier penalty (ratio / limit)^p on SNR and length-scales."
+    max_length_scale_ratio: PositiveNumber = spec_field(
+        100.0,
+        description="Length-scale, in standard deviations of the training input, near which a "
+        "barrier penalises the GP's marginal likelihood.",
     )
     sparse: SparseSpec = spec_field(SparseSpec(), description="Sparse GP settings (section 3.8.1).")
+
+    def fit_options(self) -> dict[str, float]:
+        """Keyword arguments of :func:`pilco_cli.gp.fit` set by the task."""
+        return {
+            "noise_floor": self.noise_std_floor,
+            "max_signal_to_noise": self.max_signal_to_noise,
+            "max_lengthscale_ratio": self.max_length_scale_ratio,
+        }
 
 
 class OptimizerSpec(SpecModel):
@@ -300,6 +323,17 @@ class EvaluationSpec(SpecModel):
         unit="state units",
     )
 
+    def abort_limits(self, layout: StateLayout) -> tuple[tuple[int, float], ...]:
+        """``(index into layout, limit)`` of each abort condition, in the layout's order."""
+        unknown = sorted(set(self.abort) - set(layout.state_names))
+        if unknown:
+            raise ValueError(f"abort names {unknown} are not states of {layout.state_names}")
+        return tuple(
+            (layout.index(name), self.abort[name])
+            for name in layout.state_names
+            if name in self.abort
+        )
+
     @model_validator(mode="after")
     def _ordered_distances(self) -> EvaluationSpec:
         bins = self.distance_bins
@@ -311,6 +345,11 @@ class EvaluationSpec(SpecModel):
                 "success_distance", f"{success:g} m exceeds failure_distance ({failure:g} m)"
             )
         return self
+
+
+def _check_length(field: str, vector: tuple[Any, ...], layout: StateLayout) -> None:
+    if len(vector) != layout.state_dim:
+        raise ValueError(f"{field} has {len(vector)} entries, the layout {layout.state_dim}")
 
 
 __all__ = [

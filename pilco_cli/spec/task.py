@@ -8,10 +8,10 @@ simulators.
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Mapping, Sequence
-from typing import Annotated, Any
+from typing import Annotated, Any, TypeVar
 
-import numpy as np
 from pydantic import Field, model_validator
 
 from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
@@ -36,7 +36,9 @@ from pilco_cli.spec.sections import (
     RandomRolloutsSpec,
 )
 from pilco_cli.spec.system_params import SYSTEM_MODELS, SystemSpec
-from pilco_cli.spec.units import duration_to_steps, grown_horizon_steps
+from pilco_cli.spec.units import duration_to_steps
+
+ParamsT = TypeVar("ParamsT")
 
 DEFAULT_MEASUREMENT_NOISE_STD = 0.01
 TASK_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
@@ -179,60 +181,40 @@ class Task(SpecModel):
                 "make max >= initial",
             )
 
-    # --- Layout and conversions used by the other layers --------------------------------
+    # --- What the other layers read ------------------------------------------------------
 
     @property
     def state_layout(self) -> StateLayout:
         """State names (and angles) of the simulated system, in the order of every vector."""
         return STATE_LAYOUTS[self.system.kind]
 
-    @property
-    def learned_state_indices(self) -> tuple[int, ...]:
-        """Indices into the simulator state of ``model.learned_state``."""
-        return tuple(self.state_layout.index(name) for name in self.model.learned_state)
-
-    @property
-    def action_dim(self) -> int:
-        """Number of actuators (length of ``control.u_max``)."""
-        return self.system.action_dim
-
-    @property
-    def initial_mean(self) -> np.ndarray:
-        """mu_0 as a float64 array of the simulator state's length."""
-        return np.array(self.initial_state.mean, dtype=float)
-
-    @property
-    def initial_covariance(self) -> np.ndarray:
-        """Sigma_0 as a float64 (D, D) array."""
-        return self.initial_state.covariance.matrix()
-
     def steps(self, seconds: float) -> int:
         """Number of time steps of ``dt`` in ``seconds``; see :mod:`pilco_cli.spec.units`."""
         return duration_to_steps(seconds, self.dt)
 
-    @property
-    def initial_horizon_steps(self) -> int:
-        """T_init in steps."""
-        return self.steps(self.horizon.initial)
+    def system_params(self, params_type: type[ParamsT]) -> ParamsT:
+        """The system's physical parameters as ``params_type`` (a dataclass or NamedTuple whose
+        field names are parameter names of the task's system model)."""
+        values = self.system.model_dump()
+        names = _field_names(params_type)
+        missing = [name for name in names if name not in values]
+        if missing:
+            raise ValueError(f"{params_type.__name__} fields {missing} are not task parameters")
+        return params_type(**{name: values[name] for name in names})
 
-    @property
-    def max_horizon_steps(self) -> int:
-        """T_max in steps."""
-        return self.steps(self.horizon.max)
+    def learned_state_names(self, layout: StateLayout) -> tuple[str, ...]:
+        """Names of the state entries the GP models (``model.learned_state``), in layout order."""
+        self._check_layout(layout)
+        return self.model.learned_state
 
-    @property
-    def random_rollout_steps(self) -> int:
-        """Length of each random rollout in steps."""
-        return self.steps(self.random_rollouts.duration)
+    def measurement_noise_std(self, layout: StateLayout) -> tuple[float, ...]:
+        """Measurement noise standard deviation per entry of ``layout``."""
+        self._check_layout(layout)
+        return self.measurement_noise
 
-    @property
-    def evaluation_steps(self) -> int:
-        """Length of each test rollout in steps."""
-        return self.steps(self.evaluation.duration)
-
-    def next_horizon_steps(self, steps: int) -> int:
-        """Horizon after one growth from ``steps`` (Algorithm 2 line 9), rounded up, capped."""
-        return grown_horizon_steps(steps, self.horizon.growth, self.max_horizon_steps)
+    def _check_layout(self, layout: StateLayout) -> None:
+        if layout.state_names != self.state_layout.state_names:
+            raise ValueError(f"layout {layout.state_names} is not the {self.system.kind} layout")
 
     def updated(self, changes: Mapping[str, Any], source: str = "<updated task>") -> Task:
         """A validated copy with ``changes`` applied, keyed by dotted paths (``"cost.width"``).
@@ -245,6 +227,16 @@ class Task(SpecModel):
         for path, value in changes.items():
             _set_dotted(data, path.split("."), value)
         return task_from_data(data, source)
+
+
+def _field_names(params_type: type) -> tuple[str, ...]:
+    if dataclasses.is_dataclass(params_type):
+        return tuple(field.name for field in dataclasses.fields(params_type))
+    if hasattr(params_type, "_fields"):
+        return tuple(params_type._fields)
+    if hasattr(params_type, "model_fields"):
+        return tuple(params_type.model_fields)
+    raise TypeError(f"{params_type!r} is not a dataclass, NamedTuple or pydantic model")
 
 
 def _set_dotted(data: Any, keys: Sequence[str], value: Any) -> None:

@@ -28,13 +28,3 @@ def duration_to_steps(duration: float, dt: float) -> int:
             f"use {below * dt:.10g} s ({below} steps) or {above * dt:.10g} s ({above} steps)"
         )
     return steps
-
-
-def grown_horizon_steps(steps: int, growth: float, max_steps: int) -> int:
-    """Prediction horizon after one growth of Algorithm 2 line 9, ``T := growth * T``, in steps.
-
-    Rounds up, capped at ``max_steps``: the report's cart-pole horizon goes 2.5 s -> 3.2 s -> 4 s
-    at dt = 0.1 s (section 3.7.1), i.e. 25 -> ceil(31.25) = 32 -> 40 steps.
-    """
-    grown = math.ceil(steps * growth - STEP_TOLERANCE)
-    return min(max(grown, steps), max_steps)
