@@ -97,16 +97,19 @@ def validate(
 def _print_task_table(path: str, task: Task) -> None:
     from rich.console import Console
     from rich.table import Table
+    from rich.text import Text
 
     from pilco_cli.spec.reference import task_rows
 
-    table = Table(title=f"{path}: valid task '{task.name}'", title_justify="left")
+    console = Console()
+    console.print(Text(f"{path}: valid task '{task.name}'"), soft_wrap=True)
+    table = Table()
     table.add_column("key", no_wrap=True)
     table.add_column("value", overflow="fold")
     table.add_column("unit", overflow="fold")
     for key, value, unit in task_rows(task):
-        table.add_row(key, value, unit)
-    Console().print(table)
+        table.add_row(Text(key), Text(value), Text(unit))
+    console.print(table)
 
 
 def main(argv: Sequence[str] | None = None) -> int:

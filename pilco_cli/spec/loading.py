@@ -138,6 +138,8 @@ def _user_error(error: ValidationError, data: Any, source: str) -> PilcoUserErro
         for kind, field, reason, fix in described
         if not (kind == "missing" and field in _SYSTEM_DEFAULTED)
     ] or [described[0][1:]]
+    # A misspelt key also makes its correct spelling "missing": report the unknown key first.
+    problems.sort(key=lambda problem: "unknown key" not in problem[1])
     field, reason, fix = problems[0]
     if len(problems) > 1:
         more = len(problems) - 1
