@@ -25,7 +25,7 @@ import numpy as np
 from pilco_cli._jax import jax, jnp
 from pilco_cli.costs import cost_moments
 from pilco_cli.gp.moments import PredictiveGP, moment_match_core
-from pilco_cli.policies import PolicyConfig, policy_moments
+from pilco_cli.policies import PolicyConfig, prepare_policy, prepared_policy_moments
 from pilco_cli.trig import angle_matrix, augment_moments
 
 # Relative regulariser of the small (input x input) covariance solves in the chain rule above. A
@@ -130,18 +130,23 @@ def _state_cost(setup: PropagationSetup, mean: jnp.ndarray, cov: jnp.ndarray):
 
 def state_action_joint(
     setup: PropagationSetup,
-    policy,
+    prepared_policy,
     policy_config: PolicyConfig,
     mean: jnp.ndarray,
     cov: jnp.ndarray,
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
-    """p(s) -> the joint Gaussian of v = [s, sin(A s), cos(A s), u] (Figure 3.8, steps 1-2)."""
+    """p(s) -> the joint Gaussian of v = [s, sin(A s), cos(A s), u] (Figure 3.8, steps 1-2).
+
+    ``prepared_policy`` is :func:`pilco_cli.policies.prepare_policy` of the policy.
+    """
     # 1. Trigonometric augmentation (appendix A.1), exact moments.
     v_mean, v_cov, _ = augment_moments(mean, cov, jnp.asarray(setup.angle_selector))
     # 2. The policy on its inputs (3.7-3.12), then its covariance with the rest of v.
     p_idx = jnp.asarray(setup.policy_inputs)
     p_cov = v_cov[jnp.ix_(p_idx, p_idx)]
-    u_mean, u_cov, cov_p_u = policy_moments(policy, policy_config, v_mean[p_idx], p_cov)
+    u_mean, u_cov, cov_p_u = prepared_policy_moments(
+        prepared_policy, policy_config, v_mean[p_idx], p_cov
+    )
     cov_v_u = _chain(v_cov[:, p_idx], p_cov, cov_p_u)
     v_mean = jnp.concatenate([v_mean, u_mean])
     v_cov = jnp.block([[v_cov, cov_v_u], [cov_v_u.T, _symmetrise(u_cov)]])
@@ -188,7 +193,9 @@ def propagation_step(
     cov: jnp.ndarray,
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """p(s_{t-1}) = N(mean, cov) -> p(s_t), the four steps of Figure 3.8 (section 3.4.3)."""
-    v_mean, v_cov = state_action_joint(setup, policy, policy_config, mean, cov)
+    v_mean, v_cov = state_action_joint(
+        setup, prepare_policy(policy, policy_config), policy_config, mean, cov
+    )
     return successor_state(setup, dynamics, v_mean, v_cov)
 
 
@@ -206,10 +213,13 @@ def predict_trajectory(
     The scan body is checkpointed: memory stays flat in the horizon at about the same speed.
     """
 
+    prepared = prepare_policy(policy, policy_config)
+
     @jax.checkpoint
     def body(carry, _):
         mean, cov = carry
-        new_mean, new_cov = propagation_step(setup, policy, policy_config, dynamics, mean, cov)
+        v_mean, v_cov = state_action_joint(setup, prepared, policy_config, mean, cov)
+        new_mean, new_cov = successor_state(setup, dynamics, v_mean, v_cov)
         cost_mean, cost_var = _state_cost(setup, new_mean, new_cov)
         return (new_mean, new_cov), (new_mean, new_cov, cost_mean, cost_var)
 

@@ -20,6 +20,7 @@ from pilco_cli.policies import (
     init_rbf_policy,
     preliminary_actions,
     preliminary_moments,
+    prepare_policy,
 )
 from pilco_cli.propagate import (
     PropagationSetup,
@@ -101,7 +102,10 @@ def test_one_step_agrees_with_monte_carlo_of_each_stage(first_order_hold: bool) 
     cov = root @ root.T + 0.05 * np.eye(ds)
 
     # Stage 1-2: p(s) -> joint p(s, sin, cos, u). Sample s exactly, apply trig and the policy.
-    v_mean, v_cov = (np.asarray(a) for a in state_action_joint(setup, policy, config, mean, cov))
+    v_mean, v_cov = (
+        np.asarray(a)
+        for a in state_action_joint(setup, prepare_policy(policy, config), config, mean, cov)
+    )
     s = rng.multivariate_normal(mean, cov, SAMPLES)
     angles = s[:, list(setup.angle_indices)]
     z = np.hstack([s, np.sin(angles), np.cos(angles)])

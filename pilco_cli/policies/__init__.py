@@ -15,6 +15,7 @@ from functools import partial
 
 from pilco_cli._jax import jax, jnp
 from pilco_cli.errors import PilcoUserError
+from pilco_cli.gp.model import PredictiveGP
 from pilco_cli.policies.linear import (
     LinearPolicy,
     init_linear_policy,
@@ -28,6 +29,8 @@ from pilco_cli.policies.rbf import (
     init_rbf_policy,
     rbf_actions,
     rbf_moments,
+    rbf_moments_from_predictive,
+    rbf_predictive_gp,
     rbf_preliminary_actions,
     rbf_preliminary_moments,
 )
@@ -44,6 +47,8 @@ __all__ = [
     "policy_moments",
     "preliminary_actions",
     "preliminary_moments",
+    "prepare_policy",
+    "prepared_policy_moments",
     "squash",
     "squash_gaussian",
     "squash_moments",
@@ -131,3 +136,26 @@ def policy_actions(policy: Policy, config: PolicyConfig, inputs: jnp.ndarray) ->
     if isinstance(policy, RBFPolicy):
         return rbf_actions(policy, config.u_max, config.signal_std, config.noise_std, inputs)
     raise _unknown(policy)
+
+
+def prepare_policy(policy: Policy, config: PolicyConfig) -> LinearPolicy | PredictiveGP:
+    """What a policy's moments need that does not depend on the input distribution: the RBF
+    network's deterministic GP with its weights ``beta = (K + noise^2 I)^{-1} y`` (eq. 3.10), or
+    the linear policy itself. A long-term prediction prepares once and calls
+    :func:`prepared_policy_moments` at every step."""
+    if isinstance(policy, LinearPolicy):
+        return policy
+    if isinstance(policy, RBFPolicy):
+        return rbf_predictive_gp(policy, config.signal_std, config.noise_std)
+    raise _unknown(policy)
+
+
+def prepared_policy_moments(
+    prepared: LinearPolicy | PredictiveGP, config: PolicyConfig, mean: jnp.ndarray, cov: jnp.ndarray
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """:func:`policy_moments` from :func:`prepare_policy`'s result (same values)."""
+    if isinstance(prepared, LinearPolicy):
+        return linear_moments(prepared, config.u_max, mean, cov)
+    if isinstance(prepared, PredictiveGP):
+        return rbf_moments_from_predictive(prepared, config.u_max, mean, cov)
+    raise _unknown(prepared)

@@ -25,6 +25,7 @@ __all__ = [
     "init_rbf_policy",
     "rbf_actions",
     "rbf_moments",
+    "rbf_moments_from_predictive",
     "rbf_predictive_gp",
     "rbf_preliminary_actions",
     "rbf_preliminary_moments",
@@ -132,8 +133,20 @@ def rbf_moments(
     ``cov[x, u] = cov[x, u~] diag(u_max E[cos u~])`` are exact for that Gaussian.
     Returns ``(M_u (F,), S_u (F, F), cov[x, u] (Dp, F))``.
     """
-    u_tilde_mean, u_tilde_cov, state_u_tilde_cov = rbf_preliminary_moments(
-        policy, signal_std, noise_std, mean, cov
+    predictive = rbf_predictive_gp(policy, signal_std, noise_std)
+    return rbf_moments_from_predictive(predictive, u_max, mean, cov)
+
+
+def rbf_moments_from_predictive(
+    predictive: PredictiveGP,
+    u_max: Sequence[float] | jnp.ndarray,
+    mean: jnp.ndarray,
+    cov: jnp.ndarray,
+) -> tuple[jnp.ndarray, jnp.ndarray, jnp.ndarray]:
+    """:func:`rbf_moments` from the policy's deterministic GP (:func:`rbf_predictive_gp`), which
+    does not depend on the input distribution: a long-term prediction computes it once."""
+    u_tilde_mean, u_tilde_cov, state_u_tilde_cov = moment_match_core(
+        predictive, mean, cov, model_variance=False
     )
     u_mean, u_cov, gain = squash_gaussian(u_tilde_mean, u_tilde_cov, u_max)
     return u_mean, u_cov, state_u_tilde_cov * gain[None, :]
