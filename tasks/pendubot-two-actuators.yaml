@@ -18,7 +18,7 @@ control:
   u_max: [2.0, 2.0]  # N m, inner and outer joint (Table 3.10)
 initial_state:
   mean: [0.0, 0.0, 3.141592653589793, 3.141592653589793]
-  covariance: {diagonal: [0.01, 0.01, 0.01, 0.01]}  # Sigma_0 = 1e-2 I (Table 3.10's V row)
+  covariance: {diagonal: [0.01, 0.01, 0.01, 0.01]}  # Sigma_0 = 1e-2 I (Table 3.10, V row)
 measurement_noise: [0.01, 0.01, 0.01, 0.01]
 cost:
   kind: saturating

@@ -98,7 +98,7 @@ def task_from_data(data: Any, source: str = "<data>") -> Task:
     try:
         return Task.model_validate(data)
     except ValidationError as error:
-        raise _user_error(error, data, source) from None
+        raise _user_error(error, source) from None
     except RecursionError:
         raise PilcoUserError("the task nests too deeply (a recursive alias?)", source) from None
 
@@ -131,8 +131,8 @@ _TYPE_NAMES = {
 _SYSTEM_DEFAULTED = {"measurement_noise", "cost.target", "model.learned_state"}
 
 
-def _user_error(error: ValidationError, data: Any, source: str) -> PilcoUserError:
-    described = [(detail["type"], *_describe(detail, data)) for detail in error.errors()]
+def _user_error(error: ValidationError, source: str) -> PilcoUserError:
+    described = [(detail["type"], *_describe(detail)) for detail in error.errors()]
     problems = [
         (field, reason, fix)
         for kind, field, reason, fix in described
@@ -148,11 +148,11 @@ def _user_error(error: ValidationError, data: Any, source: str) -> PilcoUserErro
     return PilcoUserError(reason, f"{source}: {field or '(top level)'}", fix)
 
 
-def _describe(detail: Mapping[str, Any], data: Any) -> tuple[str, str, str | None]:
+def _describe(detail: Mapping[str, Any]) -> tuple[str, str, str | None]:
     """Dotted field path, reason and fix of one pydantic error."""
     loc = tuple(detail["loc"])
     kind, value = detail["type"], detail.get("input")
-    path = _file_path(loc, data, keep_last=kind == "missing")
+    path = _file_path(loc)
     context = detail.get("ctx") or {}
     cross_field = context.get("error")
     if isinstance(cross_field, FieldError):
@@ -182,22 +182,12 @@ def _describe(detail: Mapping[str, Any], data: Any) -> tuple[str, str, str | Non
     return path, f"{message[:1].lower()}{message[1:]}, got {_short(value)}", None
 
 
-def _file_path(loc: tuple[Any, ...], data: Any, keep_last: bool) -> str:
-    """Dotted path of ``loc`` in the file, without the union tags pydantic inserts."""
-    parts: list[str] = []
-    node: Any = data
-    for position, key in enumerate(loc):
-        last = position == len(loc) - 1
-        if isinstance(node, Mapping) and key in node:
-            parts.append(str(key))
-            node = node[key]
-        elif isinstance(node, list) and isinstance(key, int) and 0 <= key < len(node):
-            parts.append(str(key))
-            node = node[key]
-        elif (last and keep_last) or not _is_union_tag(loc[:position], key):
-            parts.append(str(key))
-            node = None
-    return ".".join(parts)
+def _file_path(loc: tuple[Any, ...]) -> str:
+    """Dotted path of ``loc`` in the file: pydantic's location without the union tags it
+    inserts after each discriminated union (``system.cartpole.m1`` is ``system.m1``)."""
+    return ".".join(
+        str(key) for position, key in enumerate(loc) if not _is_union_tag(loc[:position], key)
+    )
 
 
 def _is_union_tag(parent: tuple[Any, ...], key: Any) -> bool:
