@@ -326,6 +326,18 @@ def mutate(name: str, change) -> dict[str, Any]:
 
 
 BAD_DATA = [
+    (
+        "misspelt key",
+        lambda d: d["cost"].update(widht=d["cost"].pop("width")),
+        "cost.widht",
+        "did you mean 'width'",
+    ),
+    (
+        "bad kind, no model",
+        lambda d: (d["system"].update(kind="x"), d.pop("model")),
+        "system.kind",
+        "unicycle",
+    ),
     ("negative width", lambda d: d["cost"].update(width=-0.25), "cost.width", "greater than 0"),
     ("zero dt", lambda d: d.update(dt=0), "dt", "greater than 0"),
     ("width is text", lambda d: d["cost"].update(width="wide"), "cost.width", "number"),

@@ -128,19 +128,19 @@ _TYPE_NAMES = {
 
 
 # Filled in from the system kind before validation: missing only when the system is invalid.
-_SYSTEM_DEFAULTED = {"measurement_noise", "cost.target", "model.learned_state"}
+_SYSTEM_DEFAULTED = {"measurement_noise", "cost.target", "model", "model.learned_state"}
 
 
 def _user_error(error: ValidationError, source: str) -> PilcoUserError:
     described = [(detail["type"], *_describe(detail)) for detail in error.errors()]
     problems = [
-        (field, reason, fix)
-        for kind, field, reason, fix in described
-        if not (kind == "missing" and field in _SYSTEM_DEFAULTED)
-    ] or [described[0][1:]]
+        problem
+        for problem in described
+        if not (problem[0] == "missing" and problem[1] in _SYSTEM_DEFAULTED)
+    ] or described[:1]
     # A misspelt key also makes its correct spelling "missing": report the unknown key first.
-    problems.sort(key=lambda problem: "unknown key" not in problem[1])
-    field, reason, fix = problems[0]
+    problems.sort(key=lambda problem: problem[0] != "extra_forbidden")
+    _, field, reason, fix = problems[0]
     if len(problems) > 1:
         more = len(problems) - 1
         fix = f"{fix}; " if fix else ""
