@@ -19,7 +19,7 @@ import numpy as np
 import scipy.linalg
 
 from pilco_cli._jax import jax, jnp
-from pilco_cli.gp.kernel import se_ard_gram, se_ard_gram_per_target
+from pilco_cli.gp.kernel import se_ard_gram_per_target
 
 BUCKET_STEP = 50
 JITTER_LADDER = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0)
@@ -120,8 +120,11 @@ class GPModel:
         h(x), without observation noise (add ``exp(2 log_noise_std)`` for a noisy observation).
         """
         points = np.atleast_2d(np.asarray(test_inputs, dtype=np.float64))
-        mean, variance = _predict_jit(predictive(self, pad_to=self.num_points), jnp.asarray(points))
-        return np.asarray(mean), np.asarray(variance)
+        count = points.shape[0]
+        # Both sets are padded to size buckets, so that new sizes rarely recompile.
+        padded = np.pad(points, ((0, bucket_size(max(count, 1)) - count), (0, 0)))
+        mean, variance = _predict_jit(predictive(self), jnp.asarray(padded))
+        return np.asarray(mean)[:count], np.asarray(variance)[:count]
 
 
 def bucket_size(n: int, step: int = BUCKET_STEP) -> int:
@@ -217,6 +220,13 @@ def factorize_with_jitter(matrix: np.ndarray) -> tuple[tuple[np.ndarray, bool], 
     raise np.linalg.LinAlgError("matrix does not factorize even with jitter equal to its diagonal")
 
 
+@jax.jit
+def _noisy_grams(inputs, log_lengthscales, log_signal_std, log_noise_std):
+    grams = se_ard_gram_per_target(inputs, inputs, log_lengthscales, log_signal_std)
+    noise = jnp.exp(2.0 * log_noise_std)[:, None, None] * jnp.eye(inputs.shape[0])
+    return grams + noise
+
+
 def build_model(
     inputs: np.ndarray,
     targets: np.ndarray,
@@ -236,19 +246,18 @@ def build_model(
         raise ValueError(
             f"hyperparameters are for shape {hyper.log_lengthscales.shape}, data need {expected}"
         )
+    grams = np.asarray(
+        _noisy_grams(
+            jnp.asarray(inputs),
+            jnp.asarray(hyper.log_lengthscales),
+            jnp.asarray(hyper.log_signal_std),
+            jnp.asarray(hyper.log_noise_std),
+        )
+    )
     betas, inverses, jitters = [], [], []
     identity = np.eye(inputs.shape[0])
     for target in range(num_targets):
-        gram = np.asarray(
-            se_ard_gram(
-                jnp.asarray(inputs),
-                jnp.asarray(inputs),
-                jnp.asarray(hyper.log_lengthscales[target]),
-                jnp.asarray(hyper.log_signal_std[target]),
-            )
-        )
-        gram = gram + np.exp(2.0 * hyper.log_noise_std[target]) * identity
-        factor, jitter = factorize_with_jitter(gram)
+        factor, jitter = factorize_with_jitter(grams[target])
         inverse = scipy.linalg.cho_solve(factor, identity)
         inverses.append(0.5 * (inverse + inverse.T))
         betas.append(scipy.linalg.cho_solve(factor, targets[:, target]))

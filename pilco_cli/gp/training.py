@@ -70,18 +70,12 @@ def barrier_penalty(
 
 
 def _objective(params, inputs, targets, jitter, log_input_std, log_max_snr, log_max_ratio):
-    return negative_log_marginal_likelihood(params, inputs, targets, jitter) + barrier_penalty(
-        params, log_input_std, log_max_snr, log_max_ratio
-    )
+    nlml = negative_log_marginal_likelihood(params, inputs, targets, jitter)
+    penalty = barrier_penalty(params, log_input_std, log_max_snr, log_max_ratio)
+    return nlml + penalty, (nlml, penalty)
 
 
-_objective_value_and_grad = jax.jit(jax.value_and_grad(_objective))
-_nlml_and_penalty = jax.jit(
-    lambda params, inputs, targets, jitter, log_std, log_snr, log_ratio: (
-        negative_log_marginal_likelihood(params, inputs, targets, jitter),
-        barrier_penalty(params, log_std, log_snr, log_ratio),
-    )
-)
+_objective_value_and_grad = jax.jit(jax.value_and_grad(_objective, has_aux=True))
 
 
 @dataclass(frozen=True)
@@ -98,6 +92,8 @@ class _OutputProblem:
 class _OutputResult:
     params: np.ndarray
     objective: float
+    nlml: float
+    penalty: float
     iterations: int
     evaluations: int
     converged: bool
@@ -106,53 +102,71 @@ class _OutputResult:
     jitter_retries: int
 
 
+class _JitteredObjective:
+    """Value and gradient of the penalized objective for SciPy, retrying failed factorizations."""
+
+    def __init__(self, problem: _OutputProblem) -> None:
+        self.problem = problem
+        self.max_jitter = 0.0
+        self.retries = 0
+        self.best_value = np.inf
+        self.last_terms = (np.nan, np.nan)
+
+    def __call__(self, params: np.ndarray) -> tuple[float, np.ndarray]:
+        problem = self.problem
+        params_jax = jnp.asarray(params)
+        scale = float(np.exp(2.0 * params[-2]) + np.exp(2.0 * params[-1]))
+        for relative in JITTER_LADDER:
+            (value, terms), grad = _objective_value_and_grad(
+                params_jax,
+                problem.inputs,
+                problem.targets,
+                relative * scale,
+                problem.log_input_std,
+                problem.log_max_snr,
+                problem.log_max_ratio,
+            )
+            value, grad = float(value), np.asarray(grad, dtype=np.float64)
+            if np.isfinite(value) and np.all(np.isfinite(grad)):
+                self.max_jitter = max(self.max_jitter, relative * scale)
+                self.best_value = min(self.best_value, value)
+                self.last_terms = (float(terms[0]), float(terms[1]))
+                return value, grad
+            self.retries += 1
+        # Unreachable for finite data (jitter equal to the diagonal makes K positive definite);
+        # a large finite value sends the line search back.
+        self.last_terms = (np.nan, np.nan)
+        return float(self.best_value + 1e10), np.zeros_like(params)
+
+
 def _minimize_output(
     problem: _OutputProblem, starts: list[np.ndarray], max_iterations: int
 ) -> _OutputResult:
     best: _OutputResult | None = None
+    lower, upper = np.array(problem.bounds).T
     for start in starts:
-        jitter_log = {"max": 0.0, "retries": 0, "best_value": np.inf}
-
-        def value_and_grad(params: np.ndarray, jitter_log=jitter_log) -> tuple[float, np.ndarray]:
-            params_jax = jnp.asarray(params)
-            scale = float(np.exp(2.0 * params[-2]) + np.exp(2.0 * params[-1]))
-            for relative in JITTER_LADDER:
-                value, grad = _objective_value_and_grad(
-                    params_jax,
-                    problem.inputs,
-                    problem.targets,
-                    relative * scale,
-                    problem.log_input_std,
-                    problem.log_max_snr,
-                    problem.log_max_ratio,
-                )
-                value, grad = float(value), np.asarray(grad, dtype=np.float64)
-                if np.isfinite(value) and np.all(np.isfinite(grad)):
-                    jitter_log["max"] = max(jitter_log["max"], relative * scale)
-                    jitter_log["best_value"] = min(jitter_log["best_value"], value)
-                    return value, grad
-                jitter_log["retries"] += 1
-            # Unreachable for finite data (jitter equal to the diagonal makes K positive
-            # definite); a large finite value sends the line search back.
-            return float(jitter_log["best_value"] + 1e10), np.zeros_like(params)
-
+        objective = _JitteredObjective(problem)
         result = scipy.optimize.minimize(
-            value_and_grad,
-            np.clip(start, *np.array(problem.bounds).T),
+            objective,
+            np.clip(start, lower, upper),
             jac=True,
             method="L-BFGS-B",
             bounds=problem.bounds,
             options={"maxiter": max_iterations, "maxfun": 2 * max_iterations + 20},
         )
+        params = np.asarray(result.x, dtype=np.float64)
+        value, _ = objective(params)
         candidate = _OutputResult(
-            params=np.asarray(result.x, dtype=np.float64),
-            objective=float(result.fun),
+            params=params,
+            objective=value,
+            nlml=objective.last_terms[0],
+            penalty=objective.last_terms[1],
             iterations=int(result.nit),
             evaluations=int(result.nfev),
             converged=bool(result.success),
             message=str(result.message),
-            max_jitter=float(jitter_log["max"]),
-            jitter_retries=int(jitter_log["retries"]),
+            max_jitter=objective.max_jitter,
+            jitter_retries=objective.retries,
         )
         if best is None or candidate.objective < best.objective:
             best = candidate
@@ -269,17 +283,9 @@ def fit(
         log_signal_std=params[:, num_inputs],
         log_noise_std=params[:, num_inputs + 1],
     )
-    nlml, penalty = [], []
-    for problem, result in zip(problems, results, strict=True):
-        value, barrier = _nlml_and_penalty(
-            jnp.asarray(result.params), problem.inputs, problem.targets, result.max_jitter,
-            problem.log_input_std, problem.log_max_snr, problem.log_max_ratio,
-        )  # fmt: skip
-        nlml.append(float(value))
-        penalty.append(float(barrier))
     info = FitInfo(
-        nlml=np.array(nlml),
-        penalty=np.array(penalty),
+        nlml=np.array([result.nlml for result in results]),
+        penalty=np.array([result.penalty for result in results]),
         iterations=np.array([result.iterations for result in results]),
         evaluations=np.array([result.evaluations for result in results]),
         converged=tuple(result.converged for result in results),
