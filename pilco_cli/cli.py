@@ -112,6 +112,183 @@ def _print_task_table(path: str, task: Task) -> None:
     console.print(table)
 
 
+RUNS_ROOT = Path("runs")
+EXIT_INTERRUPTED = 130
+
+
+def _create_run(task: Task, run_dir: Path | None, seed: int | None):
+    from pilco_cli.spec import dump_task
+    from pilco_cli.store import RunDirectory
+
+    run_seed = task.seed if seed is None else seed
+    if seed is not None:
+        task = task.updated({"seed": seed})
+    return RunDirectory.create(
+        run_dir,
+        runs_root=RUNS_ROOT,
+        task_name=task.name,
+        task_yaml=dump_task(task),
+        seed=run_seed,
+    ), task
+
+
+def _open_run(path: Path, write: bool = False):
+    from pilco_cli.store import RunDirectory
+
+    return RunDirectory.open(path, write=write)
+
+
+@app.command()
+def simulate(
+    task_file: Annotated[Path, typer.Argument(metavar="TASK.yaml", help="Task file.")],
+    run_dir: Annotated[
+        Path | None, typer.Option("--run-dir", help="Run directory to create (default: runs/).")
+    ] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Seed (default: the task's).")] = None,
+    rollouts: Annotated[
+        int | None,
+        typer.Option("--rollouts", help="Number of random rollouts (default: the task's J)."),
+    ] = None,
+) -> None:
+    """Run the task's random-action rollouts (Algorithm 2, line 3) and store them in a new run."""
+    from rich.console import Console
+
+    from pilco_cli.learn.context import build_context
+    from pilco_cli.learn.loop import collect_random_rollouts
+    from pilco_cli.progress import key_value_table
+    from pilco_cli.spec import load_task
+
+    task = load_task(task_file)
+    if rollouts is not None and rollouts < 1:
+        raise PilcoUserError(f"--rollouts {rollouts} is not positive", fix="pass at least 1")
+    run, task = _create_run(task, run_dir, seed)
+    with run:
+        context = build_context(task)
+        stored = collect_random_rollouts(context, run, count=rollouts)
+    rows = [("run directory", str(run.path))]
+    rows += [
+        (f"rollout {r.index:03d}", f"{len(r.actions)} steps{' (aborted)' if r.aborted else ''}")
+        for r in stored
+    ]
+    Console().print(key_value_table(f"{task.name}: random rollouts", rows))
+
+
+@app.command()
+def train(
+    task_file: Annotated[
+        Path | None, typer.Argument(metavar="TASK.yaml", help="Task file (not with --resume).")
+    ] = None,
+    run_dir: Annotated[
+        Path | None, typer.Option("--run-dir", help="Run directory to create (default: runs/).")
+    ] = None,
+    seed: Annotated[int | None, typer.Option("--seed", help="Seed (default: the task's).")] = None,
+    resume: Annotated[
+        Path | None, typer.Option("--resume", help="Continue this run from its last step.")
+    ] = None,
+) -> int:
+    """Learn a policy with Algorithm 2: random rollouts, then policy searches and trials.
+
+    Every completed step is stored at once; Ctrl-C or SIGTERM stops after what is complete is
+    written (exit 130), and `pilco train --resume RUN_DIR` continues with the same results.
+    """
+    import signal
+
+    from rich.console import Console
+
+    from pilco_cli.evaluate import run_context
+    from pilco_cli.learn.loop import train as train_loop
+    from pilco_cli.progress import TrainDisplay
+    from pilco_cli.spec import load_task
+
+    if resume is not None:
+        if task_file is not None or run_dir is not None or seed is not None:
+            raise PilcoUserError(
+                "--resume takes the task and seed of the run",
+                fix="pass only --resume RUN_DIR",
+            )
+        run = _open_run(resume, write=True)
+    else:
+        if task_file is None:
+            raise PilcoUserError("no task file given", fix="pass TASK.yaml or --resume RUN_DIR")
+        task = load_task(task_file)
+        run, task = _create_run(task, run_dir, seed)
+    console = Console()
+    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    try:
+        with run:
+            context = run_context(run)
+            display = TrainDisplay(
+                context.task.name, context.task.policy_searches, context.dt, console
+            )
+            display.preload(run)
+            with display:
+                train_loop(context, run, on_event=display)
+    except KeyboardInterrupt:
+        console.print(
+            f"interrupted: everything completed is stored in {run.path}; "
+            f"continue with `pilco train --resume {run.path}`"
+        )
+        return EXIT_INTERRUPTED
+    finally:
+        signal.signal(signal.SIGTERM, previous)
+    console.print(f"run directory: {run.path}")
+    return EXIT_OK
+
+
+def _raise_interrupt(signum: int, frame: object) -> None:
+    raise KeyboardInterrupt
+
+
+@app.command()
+def evaluate(
+    run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="A trained run directory.")],
+    rollouts: Annotated[
+        int | None, typer.Option("--rollouts", help="Test rollouts (default: the task's, 1000).")
+    ] = None,
+    seed: Annotated[
+        int | None, typer.Option("--seed", help="Seed of the test rollouts (default: the run's).")
+    ] = None,
+    search: Annotated[
+        int | None, typer.Option("--search", help="Policy search to test (default: the last).")
+    ] = None,
+    as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
+) -> None:
+    """Test a learned policy on many rollouts (Algorithm 3) and print the report's table rows."""
+    from rich.console import Console
+
+    from pilco_cli.evaluate import JSON_KEYS, evaluate_run, store_evaluation
+    from pilco_cli.progress import key_value_table
+    from pilco_cli.report import summary_rows
+
+    run = _open_run(run_dir, write=True)
+    with run:
+        result = evaluate_run(run, rollouts=rollouts, seed=seed, search=search)
+        store_evaluation(run, result)
+    if as_json:
+        typer.echo(json.dumps({key: result.summary[key] for key in JSON_KEYS}))
+        return
+    title = f"{run.path.name}: policy of search {result.summary['search'] + 1}"
+    Console().print(key_value_table(title, summary_rows(result.summary)))
+
+
+@app.command()
+def report(
+    run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="An evaluated run directory.")],
+    out: Annotated[
+        Path | None, typer.Option("--out", help="Output directory (default: RUN_DIR/report).")
+    ] = None,
+) -> None:
+    """Draw the distance histogram, the cost quantiles and the learning progress (PNG) and write
+    a markdown summary (Figures 3.14-3.16, Table 3.2)."""
+    from pilco_cli.report import write_report
+
+    run = _open_run(run_dir)
+    with run:
+        written = write_report(run, out if out is not None else run.path / "report")
+    for path in written:
+        typer.echo(str(path))
+
+
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the CLI on ``argv`` (default ``sys.argv[1:]``) and return the exit code.
 

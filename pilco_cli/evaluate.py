@@ -38,6 +38,16 @@ from pilco_cli.spec import parse_task
 from pilco_cli.store import RunDirectory
 
 NEGLIGIBLE_ERROR_BAR = 0.05
+JSON_KEYS = (
+    "rollouts",
+    "interaction_time_s",
+    "learned_after_s",
+    "learned_after_trials",
+    "success_rate",
+    "failure_rate",
+    "V_predicted",
+    "V_empirical",
+)
 
 
 class EvaluationResult(NamedTuple):

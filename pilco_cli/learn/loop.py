@@ -126,20 +126,35 @@ def rollout_cost(context: LearningContext, states: np.ndarray) -> np.ndarray:
     )
 
 
+def collect_random_rollouts(
+    context: LearningContext,
+    run: RunDirectory,
+    *,
+    count: int | None = None,
+    on_event: Event = _quiet,
+) -> list:
+    """Store the random rollouts (Algorithm 2, line 3) the run does not have yet; returns all.
+
+    ``count`` defaults to the task's J; rollout j draws from the random-rollout stream j.
+    """
+    task = context.task
+    count = task.random_rollouts.count if count is None else int(count)
+    random_done = sum(1 for r in run.rollouts() if r.kind == "random")
+    steps = context.steps(task.random_rollouts.duration)
+    for index in range(random_done, count):
+        rng = stream_rng(context.seed, Stream.RANDOM_ROLLOUT, index)
+        result = interact(context, random_controller(context, rng), steps, rng)
+        _store_rollout(run, context, result, "random", -1)
+        on_event("random_rollout", {"index": index, "steps": int(result.length[0])})
+    return [r for r in run.rollouts() if r.kind == "random"]
+
+
 def train(
     context: LearningContext, run: RunDirectory, *, on_event: Event = _quiet
 ) -> list[dict[str, Any]]:
     """Run (or resume) Algorithm 2 in ``run``; returns one summary row per policy search."""
     task = context.task
-    count = task.random_rollouts.count
-    rollouts = run.rollouts()
-    random_done = sum(1 for r in rollouts if r.kind == "random")
-    for index in range(random_done, count):
-        rng = stream_rng(context.seed, Stream.RANDOM_ROLLOUT, index)
-        steps = context.steps(task.random_rollouts.duration)
-        result = interact(context, random_controller(context, rng), steps, rng)
-        _store_rollout(run, context, result, "random", -1)
-        on_event("random_rollout", {"index": index, "steps": int(result.length[0])})
+    collect_random_rollouts(context, run, on_event=on_event)
 
     searches = run.group_names("searches")
     summaries = [run.read_group(f"searches/{name}")["summary"] for name in searches]

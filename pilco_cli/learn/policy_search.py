@@ -34,6 +34,10 @@ from pilco_cli.propagate import PropagationSetup, objective_value_and_grad
 _NON_FINITE_PENALTY = 1e10
 
 
+class _Stopped(Exception):
+    """Raised inside a worker thread when the main thread was interrupted."""
+
+
 class SearchResult(NamedTuple):
     """Outcome of one policy search: the best policy over all restarts and what happened."""
 
@@ -53,13 +57,16 @@ class SearchResult(NamedTuple):
 class _Objective:
     """Flattened-parameter view of the jitted objective, counting evaluations (thread-local)."""
 
-    def __init__(self, setup, horizon, exploration, config, dynamics, m0, S0, template):
+    def __init__(self, setup, horizon, exploration, config, dynamics, m0, S0, template, stop):
         flat, self.unravel = ravel_pytree(template)
+        self.stop = stop
         self.size = flat.shape[0]
         self.args = (setup, horizon, exploration, config, dynamics, m0, S0)
         self.evaluations = 0
 
     def __call__(self, flat: np.ndarray) -> tuple[float, np.ndarray]:
+        if self.stop.is_set():
+            raise _Stopped
         setup, horizon, exploration, config, dynamics, m0, S0 = self.args
         policy = self.unravel(jnp.asarray(flat))
         value, grad = objective_value_and_grad(
@@ -132,9 +139,12 @@ def search_policy(
     ]
 
     lock = threading.Lock()
+    stop = threading.Event()
 
     def run(index: int):
-        objective = _Objective(setup, horizon, exploration, config, dynamics, m0, S0, start_policy)
+        objective = _Objective(
+            setup, horizon, exploration, config, dynamics, m0, S0, start_policy, stop
+        )
         report = None
         if index == 0 and on_iteration is not None:
 
@@ -147,9 +157,19 @@ def search_policy(
         )
         return result, start_value, trace, objective.evaluations, objective.unravel
 
-    workers = 2 if len(starts) > 1 else 1
-    with ThreadPoolExecutor(max_workers=workers) as pool:
-        outcomes = list(pool.map(run, range(len(starts))))
+    if len(starts) == 1:
+        outcomes = [run(0)]
+    else:
+        pool = ThreadPoolExecutor(max_workers=2)
+        futures = [pool.submit(run, index) for index in range(len(starts))]
+        try:
+            outcomes = [future.result() for future in futures]
+        except BaseException:
+            # Ctrl-C lands in this (main) thread: make the workers stop at their next evaluation.
+            stop.set()
+            pool.shutdown(wait=True, cancel_futures=True)
+            raise
+        pool.shutdown()
 
     finals = np.array(
         [o[0].fun if np.isfinite(o[0].fun) else np.inf for o in outcomes], dtype=np.float64

@@ -143,3 +143,22 @@ def check_action(action: np.ndarray, count: int, kind: str) -> list[np.ndarray]:
     if action.shape[-1:] != (count,):
         raise ValueError(f"{kind} takes actions of shape (..., {count}), got {action.shape}")
     return columns(action)
+
+
+def solve_2x2(a11, a12, a21, a22, r1, r2):
+    """Solve [[a11, a12], [a21, a22]] x = [r1, r2] elementwise over batched entries (Cramer)."""
+    determinant = a11 * a22 - a12 * a21
+    return (a22 * r1 - a12 * r2) / determinant, (a11 * r2 - a21 * r1) / determinant
+
+
+def solve_3x3(a11, a12, a13, a21, a22, a23, a31, a32, a33, r1, r2, r3):
+    """Solve the 3x3 system with rows (a11, a12, a13), ... and right-hand side (r1, r2, r3)
+    elementwise over batched entries (Cramer's rule)."""
+    minor1 = a22 * a33 - a23 * a32
+    minor2 = a21 * a33 - a23 * a31
+    minor3 = a21 * a32 - a22 * a31
+    determinant = a11 * minor1 - a12 * minor2 + a13 * minor3
+    x1 = r1 * minor1 - a12 * (r2 * a33 - a23 * r3) + a13 * (r2 * a32 - a22 * r3)
+    x2 = a11 * (r2 * a33 - a23 * r3) - r1 * minor2 + a13 * (a21 * r3 - r2 * a31)
+    x3 = a11 * (a22 * r3 - r2 * a32) - a12 * (a21 * r3 - r2 * a31) + r1 * minor3
+    return x1 / determinant, x2 / determinant, x3 / determinant

@@ -25,7 +25,14 @@ from dataclasses import dataclass
 import numpy as np
 
 from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
-from pilco_cli.systems.base import CostGeometry, System, check_action, check_parameters, columns
+from pilco_cli.systems.base import (
+    CostGeometry,
+    System,
+    check_action,
+    check_parameters,
+    columns,
+    solve_3x3,
+)
 
 
 @dataclass(frozen=True)
@@ -44,21 +51,6 @@ class CartDoubleParams:
         check_parameters("cartdouble", self, nonnegative=("b",))
 
 
-def _solve_symmetric3(m11, m12, m13, m22, m23, m33, r1, r2, r3):
-    """Solve the symmetric 3x3 system M a = r elementwise (batched) by the adjugate."""
-    c11 = m22 * m33 - m23**2
-    c12 = m13 * m23 - m12 * m33
-    c13 = m12 * m23 - m13 * m22
-    c22 = m11 * m33 - m13**2
-    c23 = m12 * m13 - m11 * m23
-    c33 = m11 * m22 - m12**2
-    determinant = m11 * c11 + m12 * c12 + m13 * c13
-    a1 = (c11 * r1 + c12 * r2 + c13 * r3) / determinant
-    a2 = (c12 * r1 + c22 * r2 + c23 * r3) / determinant
-    a3 = (c13 * r1 + c23 * r2 + c33 * r3) / determinant
-    return a1, a2, a3
-
-
 @dataclass(frozen=True)
 class CartDouble(System):
     """The cart-double pendulum of section 3.7.3."""
@@ -66,7 +58,7 @@ class CartDouble(System):
     kind: str = "cartdouble"
     layout: StateLayout = STATE_LAYOUTS["cartdouble"]
     params_type: type = CartDoubleParams
-    max_substep: float = 0.005
+    max_substep: float = 0.0025
 
     def action_names(self, params: CartDoubleParams) -> tuple[str, ...]:
         """One input: the horizontal force u (N) on the cart."""
@@ -84,17 +76,16 @@ class CartDouble(System):
         sin_diff, cos_diff = np.sin(theta2 - theta3), np.cos(theta2 - theta3)
         inner = (0.5 * m2 + m3) * l2
         outer = 0.5 * m3 * l3
-        ddx, ddtheta2, ddtheta3 = _solve_symmetric3(
-            m1 + m2 + m3,
-            -inner * cos2,
-            -outer * cos3,
-            l2**2 * (m2 / 3 + m3),
-            outer * l2 * cos_diff,
-            m3 * l3**2 / 3,
+        m12, m13 = -inner * cos2, -outer * cos3
+        m23 = outer * l2 * cos_diff
+        ddx, ddtheta2, ddtheta3 = solve_3x3(
+            m1 + m2 + m3, m12, m13,
+            m12, l2**2 * (m2 / 3 + m3), m23,
+            m13, m23, m3 * l3**2 / 3,
             u - b * dx - inner * dtheta2**2 * sin2 - outer * dtheta3**2 * sin3,
             inner * g * sin2 - outer * l2 * sin_diff * dtheta3**2,
             outer * (g * sin3 + l2 * sin_diff * dtheta2**2),
-        )
+        )  # fmt: skip
         return np.stack(np.broadcast_arrays(dx, ddx, ddtheta2, ddtheta3, dtheta2, dtheta3), -1)
 
     def tip_distance(self, state: np.ndarray, params: CartDoubleParams) -> np.ndarray:

@@ -40,7 +40,7 @@ class CartPole(System):
     kind: str = "cartpole"
     layout: StateLayout = STATE_LAYOUTS["cartpole"]
     params_type: type = CartPoleParams
-    max_substep: float = 0.01
+    max_substep: float = 0.0025
 
     def action_names(self, params: CartPoleParams) -> tuple[str, ...]:
         """One input: the horizontal force u (N) on the cart."""

@@ -21,7 +21,14 @@ import numpy as np
 
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
-from pilco_cli.systems.base import CostGeometry, System, check_action, check_parameters, columns
+from pilco_cli.systems.base import (
+    CostGeometry,
+    System,
+    check_action,
+    check_parameters,
+    columns,
+    solve_2x2,
+)
 
 ACTUATIONS = ("inner", "both")
 
@@ -54,7 +61,7 @@ class Pendubot(System):
     kind: str = "pendubot"
     layout: StateLayout = STATE_LAYOUTS["pendubot"]
     params_type: type = PendubotParams
-    max_substep: float = 0.005
+    max_substep: float = 0.0025
 
     def action_names(self, params: PendubotParams) -> tuple[str, ...]:
         """("u2",) or, with both joints actuated, ("u2", "u3"): joint torques (N m)."""
@@ -78,9 +85,7 @@ class Pendubot(System):
             - u3
         )
         rhs3 = 0.5 * m3 * l3 * (g * np.sin(theta3) + l2 * sin_diff * dtheta2**2) + u3
-        determinant = inertia2 * inertia3 - coupling**2
-        ddtheta2 = (inertia3 * rhs2 - coupling * rhs3) / determinant
-        ddtheta3 = (inertia2 * rhs3 - coupling * rhs2) / determinant
+        ddtheta2, ddtheta3 = solve_2x2(inertia2, coupling, coupling, inertia3, rhs2, rhs3)
         return np.stack(np.broadcast_arrays(ddtheta2, ddtheta3, dtheta2, dtheta3), axis=-1)
 
     def tip_distance(self, state: np.ndarray, params: PendubotParams) -> np.ndarray:
