@@ -216,3 +216,45 @@ def test_cholesky_failure_is_retried_with_recorded_jitter():
     fitted = gp.fit(inputs, targets, noise_floor=1e-12, max_signal_to_noise=1e9, seed=0)
     assert np.all(np.isfinite(fitted.fit_info.nlml))
     assert np.all(fitted.fit_info.max_jitter[fitted.fit_info.jitter_retries > 0] > 0)
+
+
+def cartpole_transitions(rng, count, noise_std=0.01):
+    """Cart-pole transitions (dt = 0.1 s) from uniform random states and forces.
+
+    GP inputs are [x, dx, dtheta, sin theta, cos theta, u], targets the state change plus
+    measurement noise.
+    """
+    from pilco_cli.systems import get_system, step
+
+    system = get_system("cartpole")
+    states = np.column_stack(
+        [
+            rng.uniform(-1.0, 1.0, count),
+            rng.uniform(-2.0, 2.0, count),
+            rng.uniform(-4.0, 4.0, count),
+            rng.uniform(-np.pi, np.pi, count),
+        ]
+    )
+    forces = rng.uniform(-10.0, 10.0, size=(count, 1))
+    following = step(system, system.default_params(), states, forces, 0.1)
+    inputs = np.column_stack([states[:, :3], np.sin(states[:, 3]), np.cos(states[:, 3]), forces])
+    return inputs, following - states + noise_std * rng.normal(size=states.shape)
+
+
+def test_fit_on_cartpole_transitions_is_calibrated():
+    rng = np.random.default_rng(0)
+    inputs, targets = cartpole_transitions(rng, 300)
+    model = gp.fit(inputs, targets, seed=0)
+    np.testing.assert_allclose(np.exp(model.hyperparameters.log_noise_std), 0.01, rtol=0.2)
+    held_out, observed = cartpole_transitions(rng, 2000)
+    mean, variance = model.predict(held_out)
+    noise = np.exp(2.0 * model.hyperparameters.log_noise_std)
+    standardized = (observed - mean) / np.sqrt(variance + noise)
+    # Pooled over the four targets: mean 0 and variance 1 within 20 %. Per target the bound is
+    # looser: the stationary SE-ARD model of these non-stationary dynamics is a little
+    # overconfident in places, most for the angular acceleration (variance 1.2-1.46 over
+    # seeds 0-9).
+    assert abs(standardized.mean()) < 0.1
+    assert abs(standardized.var() - 1.0) < 0.2
+    assert np.all(np.abs(standardized.mean(axis=0)) < 0.2)
+    assert np.all(np.abs(standardized.var(axis=0) - 1.0) < 0.6)
