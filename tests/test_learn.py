@@ -1,0 +1,198 @@
+"""The learning loop (Algorithm 2) end to end on a cheap cart-pole configuration.
+
+These tests make no claim about learning quality (the benchmarks do): they check that every
+artefact is stored, that an interrupted run resumes to exactly the results of an uninterrupted
+one, that SIGINT leaves a resumable run (exit 130), and that evaluate and report run on it.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+from pilco_cli.cli import main
+from pilco_cli.store import RunDirectory
+
+ROOT = Path(__file__).resolve().parents[1]
+
+
+def _cheap_task(path: Path, searches: int = 2) -> Path:
+    data = yaml.safe_load((ROOT / "tasks" / "cartpole.yaml").read_text())
+    data.update(
+        name="cartpole-cheap",
+        horizon={"initial": 0.8, "max": 1.2},
+        policy={"kind": "rbf", "basis_functions": 8},
+        random_rollouts={"count": 1, "duration": 1.0},
+        policy_searches=searches,
+        optimizer={"gp_iterations": 30, "policy_iterations": 6, "policy_restarts": 1},
+    )
+    data["evaluation"].update(rollouts=30, duration=1.2)
+    path.write_text(yaml.safe_dump(data, sort_keys=False))
+    return path
+
+
+def _arrays(tree, prefix=""):
+    for key, value in sorted(tree.items()):
+        if isinstance(value, dict):
+            yield from _arrays(value, f"{prefix}{key}/")
+        elif not key.endswith("seconds"):
+            yield f"{prefix}{key}", value
+
+
+def _learning_content(run_path: Path) -> dict:
+    """Everything a run learned, without wall times."""
+    run = RunDirectory.open(run_path)
+    content = {}
+    for rollout in run.rollouts():
+        for field in ("states", "observed", "actions"):
+            content[f"rollouts/{rollout.index}/{field}"] = getattr(rollout, field)
+    for name in run.group_names("searches"):
+        group = run.read_group(f"searches/{name}")
+        for key, value in _arrays(group):
+            if "seconds" not in key:
+                content[f"searches/{name}/{key}"] = value
+    run.close()
+    return content
+
+
+@pytest.fixture(scope="module")
+def trained(tmp_path_factory) -> Path:
+    base = tmp_path_factory.mktemp("learn")
+    task = _cheap_task(base / "task.yaml")
+    assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
+    return base / "run"
+
+
+@pytest.mark.slow
+def test_training_stores_every_artefact(trained: Path) -> None:
+    run = RunDirectory.open(trained)
+    rollouts = run.rollouts()
+    assert [r.kind for r in rollouts] == ["random", "policy", "policy"]
+    assert [r.policy_search for r in rollouts] == [-1, 0, 1]
+    assert run.group_names("searches") == ["000", "001"]
+    for name in ("000", "001"):
+        group = run.read_group(f"searches/{name}")
+        horizon = int(group["summary"]["horizon"])
+        assert group["prediction"]["state_mean"].shape == (horizon + 1, 4)
+        assert group["prediction"]["state_cov"].shape == (horizon + 1, 4, 4)
+        assert group["prediction"]["cost_mean"].shape == (horizon + 1,)
+        assert group["prediction"]["cost_var"].shape == (horizon + 1,)
+        n = int(group["summary"]["n"])
+        assert group["model"]["inputs"].shape == (n, 6)  # [x, dx, dtheta, sin, cos] + u
+        assert group["model"]["targets"].shape == (n, 4)
+        assert group["policy"]["centres"].shape == (8, 5)
+        assert len(group["optimizer"]["objective"]) >= 1
+        assert float(group["summary"]["gp_fit_seconds"]) > 0
+    run.close()
+
+
+@pytest.mark.slow
+def test_resume_after_interruption_gives_identical_results(trained: Path, tmp_path: Path) -> None:
+    from pilco_cli.evaluate import run_context
+    from pilco_cli.learn.loop import train
+
+    task = _cheap_task(tmp_path / "task.yaml")
+    assert main(["simulate", str(task), "--run-dir", str(tmp_path / "run")]) == 0
+    run = RunDirectory.open(tmp_path / "run", write=True)
+    context = run_context(run)
+
+    def interrupt_after_first_search(kind: str, data: dict) -> None:
+        if kind == "search_done":
+            raise KeyboardInterrupt  # between storing search 0 and applying its policy
+
+    with pytest.raises(KeyboardInterrupt):
+        train(context, run, on_event=interrupt_after_first_search)
+    run.close()
+    assert RunDirectory.open(tmp_path / "run").group_names("searches") == ["000"]
+
+    assert main(["train", "--resume", str(tmp_path / "run")]) == 0
+    resumed, reference = _learning_content(tmp_path / "run"), _learning_content(trained)
+    assert resumed.keys() == reference.keys()
+    for key, value in reference.items():
+        if isinstance(value, np.ndarray):
+            np.testing.assert_array_equal(resumed[key], value, err_msg=key)
+        else:
+            assert resumed[key] == value, key
+
+
+@pytest.mark.slow
+def test_sigint_leaves_a_resumable_run(tmp_path: Path) -> None:
+    task = _cheap_task(tmp_path / "task.yaml", searches=3)
+    run_dir = tmp_path / "run"
+    process = subprocess.Popen(
+        [sys.executable, "-m", "pilco_cli.cli", "train", str(task), "--run-dir", str(run_dir)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        cwd=tmp_path,
+        env={**os.environ, "COLUMNS": "120"},
+    )
+    deadline = time.monotonic() + 240
+    while time.monotonic() < deadline:
+        if (run_dir / "run.h5").exists():
+            with RunDirectory.open(run_dir) as run:
+                if run.group_names("searches"):
+                    break
+        if process.poll() is not None:
+            pytest.fail(f"train ended early: {process.communicate()}")
+        time.sleep(0.2)
+    process.send_signal(signal.SIGINT)
+    _, stderr = process.communicate(timeout=240)
+    assert process.returncode == 130, stderr.decode()
+    assert b"Traceback" not in stderr
+    with RunDirectory.open(run_dir) as run:
+        done = run.group_names("searches")
+        assert 1 <= len(done) <= 3
+    assert main(["train", "--resume", str(run_dir)]) == 0
+    with RunDirectory.open(run_dir) as run:
+        assert run.group_names("searches") == ["000", "001", "002"]
+        assert [r.kind for r in run.rollouts()].count("policy") == 3
+
+
+@pytest.mark.slow
+def test_evaluate_and_report_run_on_a_trained_run(trained: Path, capsys) -> None:
+    assert main(["evaluate", str(trained), "--json", "--rollouts", "25", "--seed", "3"]) == 0
+    result = json.loads(capsys.readouterr().out)
+    assert set(result) == {
+        "rollouts",
+        "interaction_time_s",
+        "learned_after_s",
+        "learned_after_trials",
+        "success_rate",
+        "failure_rate",
+        "V_predicted",
+        "V_empirical",
+    }
+    assert result["rollouts"] == 25
+    assert result["interaction_time_s"] == pytest.approx(1.0 + 0.8 + 0.8)
+    assert 0.0 <= result["success_rate"] <= 1.0 and 0.0 <= result["failure_rate"] <= 1.0
+    with RunDirectory.open(trained) as run:
+        evaluation = run.read_group("evaluation")
+    steps = 12
+    assert evaluation["states"].shape == (25, steps + 1, 4)
+    assert evaluation["actions"].shape == (25, steps, 1)
+    assert evaluation["distance"].shape == (25, steps + 1)
+    assert evaluation["cost"].shape == (25, steps + 1)
+    assert np.all((evaluation["cost"] >= 0) & (evaluation["cost"] <= 1))
+    # The hanging-down start is 2 l = 1.2 m from the upright target.
+    assert np.all(evaluation["distance"][:, 0] > 1.0)
+
+    out = trained / "figures"
+    assert main(["report", str(trained), "--out", str(out)]) == 0
+    for name in ("distance_histogram.png", "cost_quantiles.png", "learning_progress.png"):
+        assert (out / name).stat().st_size > 10_000
+    assert "success rate" in (out / "summary.md").read_text()
+
+
+def test_evaluate_on_a_missing_run_is_one_line_exit_2(tmp_path: Path, capsys) -> None:
+    assert main(["evaluate", str(tmp_path / "nothing")]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "nothing" in err[0]
