@@ -497,11 +497,12 @@ def test_unreadable_files(tmp_path: Path) -> None:
 # --- Documentation ---------------------------------------------------------------------------
 
 
-def test_reference_document_matches_the_models() -> None:
-    text = (ROOT / "docs" / "task-reference.md").read_text()
+@pytest.mark.parametrize("document", ["docs/task-reference.md", "README.md"])
+def test_reference_document_matches_the_models(document: str) -> None:
+    text = (ROOT / document).read_text()
     generated = text.split(BEGIN_MARKER, 1)[1].split(END_MARKER, 1)[0]
     assert generated.strip() == reference_markdown().strip(), (
-        "run: python -m pilco_cli.spec.reference docs/task-reference.md"
+        f"run: python -m pilco_cli.spec.reference {document}"
     )
     for path in TASK_FILES:  # every key the shipped tasks use is documented
         for key, _, _ in task_rows(load_task(path)):
