@@ -1,0 +1,148 @@
+"""Learning benchmark: train and evaluate a task for several seeds and record the report's rows.
+
+    python benchmarks/bench_learning.py tasks/cartpole.yaml --seeds 0 1 2 3 4
+
+For each seed: `pilco train` (Algorithm 2), `pilco evaluate` with the task's 1,000 rollouts
+(Algorithm 3), and the figures of the first seed (`pilco report`). Results go to
+`benchmarks/results/<task>.json` and `<task>.md` after every seed (so a long benchmark can be
+stopped and restarted: completed seeds are read back, an interrupted run is resumed). Run
+directories live in `benchmarks/scratch/` (git-ignored).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import shutil
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+RESULTS = HERE / "results"
+SCRATCH = HERE / "scratch"
+
+
+def train_and_evaluate(task_path: Path, seed: int) -> dict:
+    from pilco_cli.evaluate import evaluate_run, run_context, store_evaluation
+    from pilco_cli.learn.loop import train
+    from pilco_cli.report import write_report
+    from pilco_cli.spec import dump_task, load_task
+    from pilco_cli.store import RunDirectory
+
+    task = load_task(task_path)
+    run_path = SCRATCH / f"{task.name}-seed{seed}"
+    if (run_path / "run.h5").exists():
+        run = RunDirectory.open(run_path, write=True)
+    else:
+        shutil.rmtree(run_path, ignore_errors=True)
+        task = task.updated({"seed": seed})
+        run = RunDirectory.create(
+            run_path, runs_root=SCRATCH, task_name=task.name, task_yaml=dump_task(task), seed=seed
+        )
+    with run:
+        context = run_context(run)
+        began = time.perf_counter()
+
+        def progress(kind: str, data: dict) -> None:
+            if kind == "search_done":
+                print(
+                    f"  seed {seed} search {data['search'] + 1}: n={data['n']} T={data['horizon']}"
+                    f" A_T={data['final_cost_mean']:.3f}±{data['final_cost_std']:.3f} "
+                    f"GP {data['gp_fit_seconds']:.0f}s policy {data['policy_search_seconds']:.0f}s"
+                    f" ({time.perf_counter() - began:.0f}s)",
+                    flush=True,
+                )
+
+        summaries = train(context, run, on_event=progress)
+        train_seconds = time.perf_counter() - began
+        began = time.perf_counter()
+        result = evaluate_run(run)
+        store_evaluation(run, result)
+        evaluate_seconds = time.perf_counter() - began
+        if seed == 0:
+            figures = RESULTS / task.name
+            write_report(run, figures)
+    stages = {
+        "gp_fit_s": sum(float(s["gp_fit_seconds"]) for s in summaries),
+        "policy_search_s": sum(float(s["policy_search_seconds"]) for s in summaries),
+        "prediction_s": sum(float(s["prediction_seconds"]) for s in summaries),
+    }
+    return {
+        "seed": seed,
+        **result.summary,
+        # A resumed run measures only its remainder; the stages are summed from the run.
+        "train_wall_s": train_seconds,
+        "evaluate_wall_s": evaluate_seconds,
+        **stages,
+    }
+
+
+def write_results(task_name: str, rows: list[dict], report_values: dict) -> None:
+    RESULTS.mkdir(parents=True, exist_ok=True)
+    (RESULTS / f"{task_name}.json").write_text(json.dumps(rows, indent=2))
+    load = os.getloadavg()[0]
+    lines = [
+        f"# Learning benchmark: {task_name}",
+        "",
+        f"{len(rows)} seed(s), each trained with Algorithm 2 and evaluated on its task's test "
+        f"rollouts. Machine: {os.cpu_count()} cores ({platform.machine()}), load average "
+        f"{load:.2f} when written. The report's values: {report_values}.",
+        "",
+        "| seed | interaction (s) | learned after (s / trials) | success | failure | V pred | "
+        "V emp | train wall (s) | GP fit (s) | policy search (s) | evaluate (s) |",
+        "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
+    ]
+    for r in rows:
+        learned = (
+            "n/a"
+            if r["learned_after_s"] is None
+            else f"{r['learned_after_s']:.1f} / {r['learned_after_trials']}"
+        )
+        success = "n/a" if r["success_rate"] is None else f"{100 * r['success_rate']:.1f} %"
+        lines.append(
+            f"| {r['seed']} | {r['interaction_time_s']:.1f} | {learned} | {success} | "
+            f"{100 * r['failure_rate']:.1f} % | {r['V_predicted']:.2f} | {r['V_empirical']:.2f} | "
+            f"{r['train_wall_s']:.0f} | {r['gp_fit_s']:.0f} | {r['policy_search_s']:.0f} | "
+            f"{r['evaluate_wall_s']:.0f} |"
+        )
+    (RESULTS / f"{task_name}.md").write_text("\n".join(lines) + "\n")
+
+
+REPORT_VALUES = {
+    "cartpole": "interaction 46.1 s, learned after 22.2 s (8 trials), success 98.3 %, "
+    "failure 1.5 %, V = 8.0 (Table 3.2)",
+    "cartpole-first-order-hold": "interaction 57.8 s, learned after 17.2 s (5 trials), "
+    "success 91.8 %, failure 7.6 %, V = 10.5 (Table 3.3)",
+    "pendubot": "interaction 136 s, learned after 85.8 s, success 94 %, failure 5.4 % (Table 3.9)",
+    "cartdouble": "interaction 98.85 s, learned after 84 s, success 99.1 %, failure 0.9 % "
+    "(Table 3.11)",
+    "unicycle": "interaction 32.85 s, learned after 17.75 s (23 trials), success 93.2 %, "
+    "falls 6.8 %, V = 6.02 (Table 3.12)",
+}
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("task", type=Path)
+    parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    args = parser.parse_args()
+    from pilco_cli.spec import load_task
+
+    name = load_task(args.task).name
+    previous = RESULTS / f"{name}.json"
+    rows = json.loads(previous.read_text()) if previous.exists() else []
+    done = {row["seed"] for row in rows}
+    for seed in args.seeds:
+        if seed in done:
+            continue
+        print(f"{name}: seed {seed}", flush=True)
+        rows.append(train_and_evaluate(args.task, seed))
+        rows.sort(key=lambda row: row["seed"])
+        write_results(name, rows, REPORT_VALUES.get(name, "see the report"))
+        print(json.dumps(rows[-1]), flush=True)
+
+
+if __name__ == "__main__":
+    main()
