@@ -58,7 +58,7 @@ class CartDouble(System):
     kind: str = "cartdouble"
     layout: StateLayout = STATE_LAYOUTS["cartdouble"]
     params_type: type = CartDoubleParams
-    max_substep: float = 0.0025
+    max_substep: float = 0.0015
 
     def action_names(self, params: CartDoubleParams) -> tuple[str, ...]:
         """One input: the horizontal force u (N) on the cart."""

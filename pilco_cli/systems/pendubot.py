@@ -61,7 +61,7 @@ class Pendubot(System):
     kind: str = "pendubot"
     layout: StateLayout = STATE_LAYOUTS["pendubot"]
     params_type: type = PendubotParams
-    max_substep: float = 0.0025
+    max_substep: float = 0.0015
 
     def action_names(self, params: PendubotParams) -> tuple[str, ...]:
         """("u2",) or, with both joints actuated, ("u2", "u3"): joint torques (N m)."""

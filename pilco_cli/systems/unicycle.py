@@ -34,7 +34,15 @@ from dataclasses import dataclass
 import numpy as np
 
 from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
-from pilco_cli.systems.base import CostGeometry, System, check_action, check_parameters, columns
+from pilco_cli.systems.base import (
+    CostGeometry,
+    System,
+    check_action,
+    check_parameters,
+    columns,
+    solve_2x2,
+    solve_3x3,
+)
 
 
 @dataclass(frozen=True)
@@ -98,30 +106,26 @@ class Unicycle(System):
         Ir = p.mf * p.rf**2 + p.mt * r**2
         m_sum = p.mw + p.mf + p.mt
         Q = p.Af - p.At - p.Bf + p.Ct - Ir
-        shape = np.broadcast_shapes(np.shape(state)[:-1], np.shape(action)[:-1])
-
-        A = np.zeros((*shape, 5, 5))
-        A[..., 0, 0] = -p.Ct * sf
-        A[..., 0, 1] = p.Ct * cf * ct
-        A[..., 0, 4] = p.Ct
-        A[..., 1, 1] = st * (p.At + p.Cw + Ir + cf * p.rw * Mr)
-        A[..., 1, 2] = -cf * p.rw * Mr
-        A[..., 1, 3] = -(p.At + p.Cw + Ir)
-        A[..., 2, 0] = sf * (p.rw * Mr - cf * Q)
-        A[..., 2, 1] = ct * (p.Aw + (p.Af + p.Ct) * cf**2 + (p.At + p.Bf + Ir) * sf**2)
-        A[..., 2, 4] = p.Ct * cf
-        A[..., 3, 0] = -(
+        # The notes' mass matrix (1-based names); the entries it does not list are zero.
+        A11, A12, A15 = -p.Ct * sf, p.Ct * cf * ct, p.Ct
+        A22 = st * (p.At + p.Cw + Ir + cf * p.rw * Mr)
+        A23 = -cf * p.rw * Mr
+        A24 = -(p.At + p.Cw + Ir)
+        A31 = sf * (p.rw * Mr - cf * Q)
+        A32 = ct * (p.Aw + (p.Af + p.Ct) * cf**2 + (p.At + p.Bf + Ir) * sf**2)
+        A35 = p.Ct * cf
+        A41 = -(
             p.Aw
             + (p.Af + p.Ct) * sf**2
             + (p.At + p.Bf + Ir) * cf**2
             + 2 * cf * p.rw * Mr
             + m_sum * p.rw**2
         )
-        A[..., 3, 1] = ct * sf * (cf * Q - p.rw * Mr)
-        A[..., 3, 4] = p.Ct * sf
-        A[..., 4, 1] = st * (p.At + 2 * p.Cw + Ir + 2 * cf * p.rw * Mr + m_sum * p.rw**2)
-        A[..., 4, 2] = -(p.Cw + m_sum * p.rw**2 + cf * p.rw * Mr)
-        A[..., 4, 3] = -(p.At + p.Cw + Ir + cf * p.rw * Mr)
+        A42 = ct * sf * (cf * Q - p.rw * Mr)
+        A45 = p.Ct * sf
+        A52 = st * (p.At + 2 * p.Cw + Ir + 2 * cf * p.rw * Mr + m_sum * p.rw**2)
+        A53 = -(p.Cw + m_sum * p.rw**2 + cf * p.rw * Mr)
+        A54 = -(p.At + p.Cw + Ir + cf * p.rw * Mr)
 
         w1, w2, wt, w3, ww = _rates(dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, st, ct, sf, cf)
         k1 = dphi * dpsi_f * sf * ct + dphi * dtheta * cf * st + dpsi_f * dtheta * cf
@@ -156,33 +160,38 @@ class Unicycle(System):
         )
         G = p.mf * p.rf * (p.g * sf * ct + X(p.rf)) + p.mt * r * (p.g * sf * ct + X(r))
         shared = (p.At + p.Bf - p.Af) * w1 * w2 - p.Ct * w1 * wt + G
-        b = np.stack(
-            np.broadcast_arrays(
-                -V - p.Ct * k1,
-                -U + (p.Cw + p.At) * dphi * dtheta * ct + shared,
-                -2 * p.Aw * dphi * dtheta * st - p.Cw * dtheta * ww + cf * F1 - sf * F2,
-                -p.Aw * dphi**2 * st * ct
-                - p.Cw * dphi * ct * ww
-                - p.rw
-                * (p.mw * p.rw * dphi * ct * ww - m_sum * p.g * st + p.mf * Y(p.rf) + p.mt * Y(r))
-                + sf * F1
-                + cf * F2,
-                (2 * p.Cw + p.At) * dphi * dtheta * ct
-                + shared
-                + p.rw
-                * (
-                    2 * p.mw * p.rw * dphi * dtheta * ct
-                    + sf * (p.mf * Z(p.rf) + p.mt * Z(r))
-                    + cf * (p.mf * X(p.rf) + p.mt * X(r))
-                ),
-            ),
-            axis=-1,
+        b1 = -V - p.Ct * k1
+        b2 = -U + (p.Cw + p.At) * dphi * dtheta * ct + shared
+        b3 = -2 * p.Aw * dphi * dtheta * st - p.Cw * dtheta * ww + cf * F1 - sf * F2
+        b4 = (
+            -p.Aw * dphi**2 * st * ct
+            - p.Cw * dphi * ct * ww
+            - p.rw
+            * (p.mw * p.rw * dphi * ct * ww - m_sum * p.g * st + p.mf * Y(p.rf) + p.mt * Y(r))
+            + sf * F1
+            + cf * F2
         )
-        accelerations = -np.linalg.solve(A, b[..., None])[..., 0]
+        b5 = (
+            (2 * p.Cw + p.At) * dphi * dtheta * ct
+            + shared
+            + p.rw
+            * (
+                2 * p.mw * p.rw * dphi * dtheta * ct
+                + sf * (p.mf * Z(p.rf) + p.mt * Z(r))
+                + cf * (p.mf * X(p.rf) + p.mt * X(r))
+            )
+        )
+        # A q'' = -b is block triangular: rows 1, 3, 4 involve only (theta'', phi'', psi_t''),
+        # and rows 2, 5 then give (psi_w'', psi_f'').
+        ddtheta, ddphi, ddpsi_t = solve_3x3(
+            A11, A12, A15, A31, A32, A35, A41, A42, A45, -b1, -b3, -b4
+        )
+        ddpsi_w, ddpsi_f = solve_2x2(A23, A24, A53, A54, -b2 - A22 * ddphi, -b5 - A52 * ddphi)
         dx = p.rw * np.cos(phi) * dpsi_w
         dy = p.rw * np.sin(phi) * dpsi_w
-        rates = np.stack(np.broadcast_arrays(dx, dy, dtheta, dphi, dpsi_w, dpsi_f, dpsi_t), -1)
-        return np.concatenate([accelerations, rates], axis=-1)
+        derivative = (ddtheta, ddphi, ddpsi_w, ddpsi_f, ddpsi_t, dx, dy)
+        derivative += (dtheta, dphi, dpsi_w, dpsi_f, dpsi_t)
+        return np.stack(np.broadcast_arrays(*derivative), axis=-1)
 
     def tip_distance(self, state: np.ndarray, params: UnicycleParams) -> np.ndarray:
         """Height deficit (m) of the frame's top, rw + rf - (rw + rf cos psi_f) cos th (3.47)."""
