@@ -206,6 +206,9 @@ def test_simulate_rejects_wrong_shapes_and_holds():
     with pytest.raises(ValueError, match="controller returned shape"):
         simulate(system, params, np.zeros((2, 4)), lambda o, t: np.zeros(2), 2, 0.1,
                  "zero_order", 0.0, rng)  # fmt: skip
+    with pytest.raises(ValueError, match=r"noise_std must be a scalar or \(4,\)"):
+        simulate(system, params, np.zeros((2, 4)), lambda o, t: np.zeros((2, 1)), 2, 0.1,
+                 "zero_order", np.ones(3), rng)  # fmt: skip
     with pytest.raises(ValueError, match="hold must be one of"):
         step(system, params, np.zeros(4), np.zeros(1), 0.1, "second_order")
     with pytest.raises(ValueError, match="needs next_action"):

@@ -144,7 +144,9 @@ def simulate(
         raise ValueError(f"x0 must have shape (B, {system.layout.state_dim}), got {x.shape}")
     batch, dim = x.shape
     width = len(system.action_names(params))
-    noise = np.broadcast_to(np.asarray(noise_std, dtype=np.float64), (dim,))
+    noise = np.asarray(noise_std, dtype=np.float64)
+    if noise.shape not in ((), (dim,)) or np.any(noise < 0):
+        raise ValueError(f"noise_std must be a scalar or ({dim},) and not negative, got {noise}")
 
     def measure(true_states: np.ndarray) -> np.ndarray:
         return true_states + noise * rng.standard_normal((batch, dim))
