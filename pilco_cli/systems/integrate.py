@@ -1,9 +1,11 @@
 """Batched simulation of the continuous-time systems under sampled control (report eq. 3.34).
 
 One control interval of length dt is integrated with a fixed-step sixth-order Runge-Kutta method:
-Butcher's seven-stage scheme, in ``ceil(dt / system.max_substep)`` equal substeps. Vectorised over
-the batch, it stays within 1e-8 of ``solve_ivp(DOP853, rtol=atol=1e-12)`` over 5 s rollouts (see
-``benchmarks/results/simulate.md`` and ``tests/test_systems_integrate.py``).
+Butcher's seven-stage scheme, in ``ceil(dt / system.max_substep)`` equal substeps, vectorised over
+the batch. Over 5 s rollouts with random actions it stays within 1e-8 of ``solve_ivp(DOP853,
+rtol=atol=1e-12)``, wherever that reference is itself accurate to better than 1e-8. In strongly
+chaotic motion (the cart-double at full force) no double-precision solution is that accurate
+after 5 s. See ``benchmarks/results/simulate.md`` and ``tests/test_systems_integrate.py``.
 
 Control signals over the interval [t dt, (t + 1) dt], with ``u_t`` the decision taken at x_t:
 
@@ -127,7 +129,8 @@ def simulate(
     rng: np.random.Generator,
     abort: Callable[[np.ndarray], np.ndarray] | None = None,
 ) -> Rollouts:
-    """Run B rollouts from true start states x0 (B, D) for ``steps`` intervals of length dt.
+    """Run B rollouts from true start states x0 (B, D) for ``steps`` intervals of length dt
+    (the interaction of Algorithms 2 and 3; control signal of eq. 3.34 / 3.39).
 
     At each step t the controller sees ``observed_t = x_t + noise_std * rng.standard_normal((B,
     D))`` and returns decisions u_t (B, F). These act over [t, t+1] by the ``hold`` rule of the
