@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 import pytest
 
@@ -28,8 +30,7 @@ def test_bucket_size_is_the_next_multiple_of_the_step():
 
 
 @pytest.mark.slow
-@pytest.mark.parametrize("model_variance", [True, False])
-def test_padded_rows_are_exact_no_ops(model_variance):
+def test_padded_rows_are_exact_no_ops():
     rng = np.random.default_rng(20)
     model = conditioned_model(rng, 43)
     exact = gp.predictive(model, pad_to=43)
@@ -45,7 +46,7 @@ def test_padded_rows_are_exact_no_ops(model_variance):
     weights = [rng.normal(size=2), rng.normal(size=(2, 2)), rng.normal(size=(3, 2))]
 
     def objective(pred, mu, sigma):
-        moments = gp.moment_match_core(pred, mu, sigma, model_variance=model_variance)
+        moments = gp.moment_match_core(pred, mu, sigma)
         return sum(jnp.sum(w * m) for w, m in zip(weights, moments, strict=True)), moments
 
     value_and_grad = jax.jit(jax.value_and_grad(objective, argnums=(0, 1, 2), has_aux=True))
@@ -66,6 +67,11 @@ def test_padded_rows_are_exact_no_ops(model_variance):
     np.testing.assert_allclose(
         pred_padded.inv_gram[:, :43, :43], pred_exact.inv_gram, rtol=1e-10, atol=1e-13
     )
+    deterministic = jax.jit(functools.partial(gp.moment_match_core, model_variance=False))
+    for got, want in zip(
+        deterministic(padded, mu, sigma), deterministic(exact, mu, sigma), strict=True
+    ):
+        np.testing.assert_allclose(got, want, rtol=1e-11, atol=1e-14)
 
 
 def test_one_compilation_per_bucket():
