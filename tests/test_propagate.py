@@ -12,18 +12,12 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from jax.flatten_util import ravel_pytree
+from problems import cartpole_setup, random_dynamics, random_rbf_policy
 
 from pilco_cli import gp
 from pilco_cli._jax import jax, jnp
-from pilco_cli.policies import (
-    PolicyConfig,
-    init_rbf_policy,
-    preliminary_actions,
-    preliminary_moments,
-    prepare_policy,
-)
+from pilco_cli.policies import preliminary_actions, preliminary_moments, prepare_policy
 from pilco_cli.propagate import (
-    PropagationSetup,
     objective_value_and_grad,
     policy_objective,
     predict_trajectory,
@@ -32,49 +26,6 @@ from pilco_cli.propagate import (
 )
 
 SAMPLES = 200_000
-
-
-def _setup(first_order_hold: bool = False) -> PropagationSetup:
-    return PropagationSetup(
-        state_dim=4,
-        action_dim=1,
-        angle_indices=(3,),
-        first_order_hold=first_order_hold,
-        cost_kind="saturating",
-        cost_width=0.25,
-        cost_angle_combinations=((0.0, 0.0, 0.0, 1.0),),
-        cost_j_indices=(0, 4, 5),
-        cost_C=((1.0, 0.6, 0.0), (0.0, 0.0, 0.6)),
-        cost_j_target=(0.0, 0.0, -1.0),
-    )
-
-
-def _dynamics(setup: PropagationSetup, n: int, seed: int = 0):
-    rng = np.random.default_rng(seed)
-    dim = len(setup.gp_inputs)
-    inputs = rng.normal(size=(n, dim))
-    targets = 0.3 * np.stack(
-        [
-            np.sin(inputs[:, 0] + inputs[:, -1]),
-            np.cos(inputs[:, 1]) * inputs[:, 2],
-            0.5 * np.tanh(inputs[:, 3] - inputs[:, -1]),
-            np.sin(inputs[:, 4]),
-        ],
-        axis=1,
-    )
-    hyper = gp.GPHyperparameters(
-        np.log(np.full((4, dim), 1.2)), np.log(np.full(4, 0.4)), np.log(np.full(4, 0.05))
-    )
-    return gp.predictive(gp.build_model(inputs, targets, hyper))
-
-
-def _policy(setup: PropagationSetup, seed: int = 1):
-    rng = np.random.default_rng(seed)
-    dp = len(setup.policy_inputs)
-    policy = init_rbf_policy(rng, 12, np.zeros(dp), np.eye(dp), setup.action_dim)
-    # Larger pseudo-targets than the initialisation's so that the policy is far from linear.
-    policy = policy._replace(pseudo_targets=rng.normal(size=policy.pseudo_targets.shape))
-    return policy, PolicyConfig(u_max=(3.0,) * setup.action_dim)
 
 
 def _assert_moments(samples: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> None:
@@ -92,9 +43,9 @@ def _assert_moments(samples: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> N
 
 @pytest.mark.parametrize("first_order_hold", [False, True])
 def test_one_step_agrees_with_monte_carlo_of_each_stage(first_order_hold: bool) -> None:
-    setup = _setup(first_order_hold)
-    dynamics = _dynamics(setup, 40)
-    policy, config = _policy(setup)
+    setup = cartpole_setup(first_order_hold)
+    dynamics = random_dynamics(setup, 40)
+    policy, config = random_rbf_policy(setup)
     ds = setup.propagated_dim
     rng = np.random.default_rng(7)
     root = rng.normal(size=(ds, ds)) * 0.25
@@ -146,9 +97,9 @@ def test_one_step_agrees_with_monte_carlo_of_each_stage(first_order_hold: bool) 
 
 
 def test_objective_gradient_matches_central_differences() -> None:
-    setup = _setup()
-    dynamics = _dynamics(setup, 25, seed=3)
-    policy, config = _policy(setup, seed=4)
+    setup = cartpole_setup()
+    dynamics = random_dynamics(setup, 25, seed=3)
+    policy, config = random_rbf_policy(setup, seed=4)
     m0 = np.array([0.0, 0.0, 0.0, 0.3])
     S0 = 0.02 * np.eye(4)
     horizon, exploration = 4, -0.2
@@ -174,9 +125,9 @@ def test_objective_gradient_matches_central_differences() -> None:
 
 
 def test_padding_the_training_set_is_exact() -> None:
-    setup = _setup()
-    policy, config = _policy(setup)
-    inputs_model = _dynamics(setup, 33)
+    setup = cartpole_setup()
+    policy, config = random_rbf_policy(setup)
+    inputs_model = random_dynamics(setup, 33)
     padded = inputs_model._replace(
         inputs=jnp.pad(inputs_model.inputs, ((0, 17), (0, 0))),
         beta=jnp.pad(inputs_model.beta, ((0, 0), (0, 17))),
@@ -192,9 +143,9 @@ def test_padding_the_training_set_is_exact() -> None:
 
 
 def test_prediction_starts_at_the_initial_distribution_and_costs_are_valid() -> None:
-    setup = _setup()
-    dynamics = _dynamics(setup, 30)
-    policy, config = _policy(setup)
+    setup = cartpole_setup()
+    dynamics = random_dynamics(setup, 30)
+    policy, config = random_rbf_policy(setup)
     m0, S0 = np.zeros(4), 0.01 * np.eye(4)
     prediction = predict_trajectory(setup, 5, policy, config, dynamics, m0, S0)
     assert prediction.state_mean.shape == (6, 4)

@@ -237,6 +237,7 @@ def _one_search(context, run, search: int, policy, horizon: int, hyperparameters
         max_iterations=task.optimizer.policy_iterations,
         restarts=task.optimizer.policy_restarts,
         rng=stream_rng(context.seed, Stream.POLICY_RESTARTS, search),
+        fallback_policy=context.initial_policy(),
         on_iteration=progress,
     )
     policy = result.policy

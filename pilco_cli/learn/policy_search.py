@@ -121,25 +121,36 @@ def search_policy(
     restarts: int,
     rng: np.random.Generator,
     perturbation: float = 0.1,
+    fallback_policy: Any = None,
     on_iteration: Callable[[int, float], None] | None = None,
 ) -> SearchResult:
     """Minimise V (3.25) from ``start_policy`` and from ``restarts`` perturbed copies of it.
 
     Perturbed starts add N(0, perturbation^2) noise to every flattened parameter, drawn from
-    ``rng``. ``on_iteration(iteration, objective)`` reports the warm-started search's progress.
+    ``rng``. When the objective is not finite at ``start_policy`` (the warm start does not suit
+    the new model), the search starts from ``fallback_policy`` (a fresh initialisation) instead,
+    recorded as ``recovered = "fresh start"``. ``on_iteration(iteration, objective)`` reports the
+    first search's progress.
     """
     began = time.perf_counter()
     m0 = jnp.asarray(initial_mean, dtype=jnp.float64)
     S0 = jnp.asarray(initial_cov, dtype=jnp.float64)
+    lock = threading.Lock()
+    stop = threading.Event()
+    recovered = ""
+    if fallback_policy is not None:
+        probe = _Objective(
+            setup, horizon, exploration, config, dynamics, m0, S0, start_policy, stop
+        )
+        start_value, _ = probe(np.asarray(ravel_pytree(start_policy)[0]))
+        if start_value >= _NON_FINITE_PENALTY:
+            start_policy, recovered = fallback_policy, "fresh start"
     template_flat, _ = ravel_pytree(start_policy)
     template_flat = np.asarray(template_flat, dtype=np.float64)
     starts = [template_flat] + [
         template_flat + perturbation * rng.standard_normal(template_flat.shape)
         for _ in range(restarts)
     ]
-
-    lock = threading.Lock()
-    stop = threading.Event()
 
     def run(index: int):
         objective = _Objective(
@@ -177,13 +188,14 @@ def search_policy(
     winner = int(np.argmin(finals))
     result, _, trace, _, unravel = outcomes[winner]
     initial_objective = outcomes[0][1]
-    recovered = ""
     best_flat = np.asarray(result.x)
     best_value = float(result.fun)
     if not np.isfinite(best_value) or best_value >= _NON_FINITE_PENALTY:
-        best_flat, best_value, recovered = template_flat, initial_objective, "kept start"
+        best_flat, best_value = template_flat, initial_objective
+        recovered = ", ".join(filter(None, [recovered, "kept start"]))
     elif best_value > initial_objective:
-        best_flat, best_value, recovered = template_flat, initial_objective, "kept start"
+        best_flat, best_value = template_flat, initial_objective
+        recovered = ", ".join(filter(None, [recovered, "kept start"]))
     return SearchResult(
         policy=unravel(jnp.asarray(best_flat)),
         objective=best_value,

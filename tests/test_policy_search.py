@@ -1,0 +1,62 @@
+"""Policy search: it decreases the objective, and it recovers from numerical trouble."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from problems import cartpole_setup, random_dynamics, random_rbf_policy
+
+from pilco_cli.learn.policy_search import search_policy
+from pilco_cli.propagate import objective_value_and_grad
+
+M0 = np.array([0.0, 0.0, 0.0, 0.2])
+S0 = 0.01 * np.eye(4)
+
+
+def _search(policy, **options):
+    setup = cartpole_setup()
+    dynamics = random_dynamics(setup, 20, seed=5)
+    _, config = random_rbf_policy(setup)
+    return search_policy(
+        setup,
+        5,
+        -0.2,
+        policy,
+        config,
+        dynamics,
+        M0,
+        S0,
+        max_iterations=options.pop("max_iterations", 8),
+        restarts=options.pop("restarts", 0),
+        rng=np.random.default_rng(0),
+        **options,
+    )
+
+
+@pytest.mark.slow
+def test_search_decreases_the_objective_and_restarts_keep_the_best() -> None:
+    policy, _ = random_rbf_policy(cartpole_setup(), seed=2)
+    result = _search(policy, restarts=1)
+    assert result.objective < result.initial_objective
+    assert result.recovered == ""
+    assert len(result.restart_objectives) == 2
+    assert result.objective == pytest.approx(np.min(result.restart_objectives))
+    assert np.all(np.diff(result.trace) <= 1e-12)  # L-BFGS-B iterations never go uphill
+
+
+@pytest.mark.slow
+def test_a_non_finite_start_falls_back_to_a_fresh_initialisation() -> None:
+    setup = cartpole_setup()
+    fresh, config = random_rbf_policy(setup, seed=3)
+    broken = fresh._replace(pseudo_targets=np.full_like(fresh.pseudo_targets, np.nan))
+    value, _ = objective_value_and_grad(
+        setup, 5, -0.2, broken, config, random_dynamics(setup, 20, seed=5), M0, S0
+    )
+    assert not np.isfinite(float(value))
+    result = _search(broken, fallback_policy=fresh)
+    assert result.recovered.startswith("fresh start")
+    assert np.isfinite(result.objective)
+    assert np.all(np.isfinite(np.asarray(result.policy.pseudo_targets)))
+
+    without_fallback = _search(broken)  # no fresh initialisation: keep the start, never crash
+    assert "kept start" in without_fallback.recovered
