@@ -3,6 +3,8 @@
 Run ``python benchmarks/bench_gp.py [n] [D] [E]`` (default the cart-pole case: n = 300, D = 6,
 E = 4). Check ``/proc/loadavg`` first and set ``OPENBLAS_NUM_THREADS=1`` on the 2-core machines:
 JAX's CPU Cholesky goes through OpenBLAS, whose threads slow it down many times under load.
+Each figure is printed twice: the best wall-clock time of many calls, and the process CPU time
+per call (what one call costs in core time, which a loaded machine disturbs less).
 """
 
 from __future__ import annotations
@@ -16,14 +18,16 @@ from pilco_cli import gp
 from pilco_cli._jax import jax, jnp
 
 
-def _best_time(function, *args, repeats: int = 30) -> float:
+def _timings(function, *args, repeats: int = 100) -> tuple[float, float]:
+    """Best wall-clock seconds of one call, and mean process CPU seconds per call."""
     jax.block_until_ready(function(*args))
     best = np.inf
+    cpu_start = time.process_time()
     for _ in range(repeats):
         start = time.perf_counter()
         jax.block_until_ready(function(*args))
         best = min(best, time.perf_counter() - start)
-    return best
+    return best, (time.process_time() - cpu_start) / repeats
 
 
 def main(num_points: int = 300, dim: int = 6, num_targets: int = 4) -> None:
@@ -52,12 +56,15 @@ def main(num_points: int = 300, dim: int = 6, num_targets: int = 4) -> None:
         return jnp.sum(mean) + jnp.sum(covariance) + jnp.sum(input_output)
 
     forward = jax.jit(gp.moment_match_core)
-    value_and_grad = jax.jit(jax.value_and_grad(scalar, argnums=(0, 1, 2)))
-    print(f"moment_match_core forward: {1e3 * _best_time(forward, pred, mu, sigma):.2f} ms")
-    print(
-        "moment_match_core value-and-grad (w.r.t. mu, Sigma and all PredictiveGP fields): "
-        f"{1e3 * _best_time(value_and_grad, pred, mu, sigma):.2f} ms"
-    )
+    grad_inputs = jax.jit(jax.value_and_grad(scalar, argnums=(1, 2)))
+    grad_all = jax.jit(jax.value_and_grad(scalar, argnums=(0, 1, 2)))
+    for label, function in (
+        ("forward", forward),
+        ("value-and-grad w.r.t. mu, Sigma", grad_inputs),
+        ("value-and-grad w.r.t. mu, Sigma and all PredictiveGP fields", grad_all),
+    ):
+        wall, cpu = _timings(function, pred, mu, sigma)
+        print(f"moment_match_core {label}: {1e3 * wall:.2f} ms wall, {1e3 * cpu:.2f} ms CPU")
 
 
 if __name__ == "__main__":
