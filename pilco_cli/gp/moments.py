@@ -34,22 +34,23 @@ def _spd_inverse_and_logdet(matrix: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarr
 
 
 def _weighted_q_forward(row, column, left, right, row_weights, column_weights, *subtracted):
-    """The weighted sum and the residuals its reverse rule needs (Q and its weighted form)."""
+    """The weighted sum and the residuals of its reverse rule (one m x m matrix, W * Q)."""
     q_matrix = jnp.exp(row[:, None] + column[None, :] + left @ right.T)
     weights = row_weights[:, None] * column_weights[None, :]
     if subtracted:
         weights = weights - subtracted[0]
     weighted = weights * q_matrix
-    return jnp.sum(weighted), (left, right, row_weights, column_weights, q_matrix, weighted)
+    return jnp.sum(weighted), (row, column, left, right, row_weights, column_weights, weighted)
 
 
 def _weighted_q_backward(subtracted: bool, residuals, cotangent):
-    """Reverse rule of the weighted sums; unused gradients are removed by XLA."""
-    left, right, row_weights, column_weights, q_matrix, weighted = residuals
+    """Reverse rule of the weighted sums; XLA drops the gradients nobody uses (and Q with them)."""
+    row, column, left, right, row_weights, column_weights, weighted = residuals
     ones = jnp.ones((left.shape[0], 1), dtype=left.dtype)
     # One product per side gives the gradients of the row (column) terms and of the factors.
     by_rows = cotangent * (weighted @ jnp.concatenate([right, ones], axis=1))
     by_columns = cotangent * (weighted.T @ jnp.concatenate([left, ones], axis=1))
+    q_matrix = jnp.exp(row[:, None] + column[None, :] + left @ right.T)
     grads = (
         by_rows[:, -1],
         by_columns[:, -1],
