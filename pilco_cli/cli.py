@@ -14,10 +14,16 @@ input and let :func:`main` report it.
 from __future__ import annotations
 
 import json
+import os
 import sys
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Annotated
+
+# One BLAS thread per process: JAX's CPU linear algebra (Cholesky) goes through OpenBLAS, and
+# OpenBLAS threads fighting for the two cores made one Cholesky gradient 60 times slower under load.
+# Parallelism comes from running independent JAX calls in Python threads instead.
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import typer
 
