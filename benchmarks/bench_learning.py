@@ -79,9 +79,17 @@ def train_and_evaluate(task_path: Path, seed: int) -> dict:
     }
 
 
-def write_results(task_name: str, rows: list[dict], report_values: dict) -> None:
+def write_results(task_name: str, new_rows: list[dict], report_values: str) -> list[dict]:
+    """Merge ``new_rows`` into the results file by seed (several benchmark processes may share
+    it, one per seed) and rewrite the markdown table; returns all rows."""
     RESULTS.mkdir(parents=True, exist_ok=True)
-    (RESULTS / f"{task_name}.json").write_text(json.dumps(rows, indent=2))
+    path = RESULTS / f"{task_name}.json"
+    rows = {row["seed"]: row for row in (json.loads(path.read_text()) if path.exists() else [])}
+    rows.update({row["seed"]: row for row in new_rows})
+    rows = [rows[seed] for seed in sorted(rows)]
+    temporary = path.with_suffix(f".{os.getpid()}.tmp")
+    temporary.write_text(json.dumps(rows, indent=2))
+    temporary.replace(path)
     load = os.getloadavg()[0]
     lines = [
         f"# Learning benchmark: {task_name}",
@@ -108,6 +116,7 @@ def write_results(task_name: str, rows: list[dict], report_values: dict) -> None
             f"{r['evaluate_wall_s']:.0f} |"
         )
     (RESULTS / f"{task_name}.md").write_text("\n".join(lines) + "\n")
+    return rows
 
 
 REPORT_VALUES = {
@@ -132,16 +141,14 @@ def main() -> None:
 
     name = load_task(args.task).name
     previous = RESULTS / f"{name}.json"
-    rows = json.loads(previous.read_text()) if previous.exists() else []
-    done = {row["seed"] for row in rows}
+    done = {row["seed"] for row in json.loads(previous.read_text())} if previous.exists() else set()
     for seed in args.seeds:
         if seed in done:
             continue
         print(f"{name}: seed {seed}", flush=True)
-        rows.append(train_and_evaluate(args.task, seed))
-        rows.sort(key=lambda row: row["seed"])
-        write_results(name, rows, REPORT_VALUES.get(name, "see the report"))
-        print(json.dumps(rows[-1]), flush=True)
+        row = train_and_evaluate(args.task, seed)
+        write_results(name, [row], REPORT_VALUES.get(name, "see the report"))
+        print(json.dumps(row), flush=True)
 
 
 if __name__ == "__main__":

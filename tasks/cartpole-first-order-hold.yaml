@@ -38,10 +38,10 @@ random_rollouts:
   duration: 2.5    # s, Fig. 3.16(a): "policy based on 2.5 s experience"
 policy_searches: 12  # PS (Table C.1)
 model:
-  # Table C.1 gives no sparse GP; 12 rollouts reach 461 points (46.1 s, Table 3.2), so the
-  # report's general rule applies (section 3.8.1: sparse above 250 points). 250 inducing points
-  # is our choice.
-  sparse: {inducing_points: 250, threshold: 250}
+  # Table C.1 lists no sparse GP (Tables C.2 and C.3 do), and section 3.8.1 calls 500 points
+  # cheap to train; the cart-pole collects at most 2.5 s + 12 x 6.3 s = 78.1 s (781 transitions),
+  # so the full GP is used throughout: the threshold is above that.
+  sparse: {inducing_points: 250, threshold: 800}
 optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
