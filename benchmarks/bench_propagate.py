@@ -16,25 +16,16 @@ from pathlib import Path
 import numpy as np
 
 from pilco_cli import gp
+from pilco_cli.learn.context import build_context
 from pilco_cli.policies import PolicyConfig, init_rbf_policy
-from pilco_cli.propagate import PropagationSetup, objective_value_and_grad
+from pilco_cli.propagate import objective_value_and_grad
+from pilco_cli.spec import load_task
 
 SIZES = (100, 200, 300, 400, 500, 600)
 REPEATS = 5
 RESULTS = Path(__file__).parent / "results" / "propagate.md"
 
-SETUP = PropagationSetup(
-    state_dim=4,
-    action_dim=1,
-    angle_indices=(3,),
-    first_order_hold=False,
-    cost_kind="saturating",
-    cost_width=0.25,
-    cost_angle_combinations=((0.0, 0.0, 0.0, 1.0),),
-    cost_j_indices=(0, 4, 5),
-    cost_C=((1.0, 0.6, 0.0), (0.0, 0.0, 0.6)),
-    cost_j_target=(0.0, 0.0, -1.0),
-)
+TASK = Path(__file__).resolve().parents[1] / "tasks" / "cartpole.yaml"
 
 
 def dynamics(n: int, rng: np.random.Generator):
@@ -55,6 +46,7 @@ def dynamics(n: int, rng: np.random.Generator):
 
 
 def main() -> None:
+    setup = build_context(load_task(TASK)).setup
     rng = np.random.default_rng(0)
     config = PolicyConfig(u_max=(10.0,))
     policy = init_rbf_policy(rng, 100, np.array([0, 0, 0, 0, 1.0]), 0.1 * np.eye(5), 1)
@@ -64,13 +56,13 @@ def main() -> None:
     for n in SIZES:
         model = dynamics(n, rng)
         began = time.perf_counter()
-        value, _ = objective_value_and_grad(SETUP, 63, -0.2, policy, config, model, m0, S0)
+        value, _ = objective_value_and_grad(setup, 63, -0.2, policy, config, model, m0, S0)
         value.block_until_ready()
         compile_seconds[n] = time.perf_counter() - began
         times = []
         for _ in range(REPEATS):
             began = time.perf_counter()
-            value, _ = objective_value_and_grad(SETUP, 63, -0.2, policy, config, model, m0, S0)
+            value, _ = objective_value_and_grad(setup, 63, -0.2, policy, config, model, m0, S0)
             value.block_until_ready()
             times.append(time.perf_counter() - began)
         lines.append((n, model.inputs.shape[0], np.median(times), min(times), compile_seconds[n]))
@@ -81,7 +73,7 @@ def main() -> None:
     cache_before = objective_value_and_grad._cache_size()
     for n in bucket_sizes:
         model = dynamics(n, rng)
-        value, _ = objective_value_and_grad(SETUP, 63, -0.2, policy, config, model, m0, S0)
+        value, _ = objective_value_and_grad(setup, 63, -0.2, policy, config, model, m0, S0)
         value.block_until_ready()
     new_compilations = objective_value_and_grad._cache_size() - cache_before
 
