@@ -98,6 +98,9 @@ def write_results(task_name: str, new_rows: list[dict], report_values: str) -> l
         f"rollouts. Machine: {os.cpu_count()} cores ({platform.machine()}), load average "
         f"{load:.2f} when written. The report's values: {report_values}.",
         "",
+        "Interaction: the experience the final policy was learned from (the report's accounting), "
+        "and in brackets the total with the final policy's own trial.",
+        "",
         "| seed | interaction (s) | learned after (s / trials) | success | failure | V pred | "
         "V emp | train wall (s) | GP fit (s) | policy search (s) | evaluate (s) |",
         "| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |",
@@ -110,7 +113,8 @@ def write_results(task_name: str, new_rows: list[dict], report_values: str) -> l
         )
         success = "n/a" if r["success_rate"] is None else f"{100 * r['success_rate']:.1f} %"
         lines.append(
-            f"| {r['seed']} | {r['interaction_time_s']:.1f} | {learned} | {success} | "
+            f"| {r['seed']} | {r['interaction_time_s']:.1f} ({r['total_interaction_s']:.1f}) | "
+            f"{learned} | {success} | "
             f"{100 * r['failure_rate']:.1f} % | {r['V_predicted']:.2f} | {r['V_empirical']:.2f} | "
             f"{r['train_wall_s']:.0f} | {r['gp_fit_s']:.0f} | {r['policy_search_s']:.0f} | "
             f"{r['evaluate_wall_s']:.0f} |"

@@ -7,7 +7,10 @@ search's dynamics model by moment matching.
 
 Definitions used for the table rows (Tables 3.2-3.12):
 
-- interaction time: the total duration of all rollouts on the system during learning;
+- interaction time: the experience the tested policy was learned from, i.e. the total duration of
+  the rollouts before its policy search (the report's accounting: Fig. 3.16(f), "a policy based
+  on 46.1 s experience" after 12 policy searches, is Table 3.2's interaction time of 46.1 s); the
+  total including the tested policy's own trial is reported as ``total_interaction_s``;
 - success / failure: the tip distance d(x_T) at the end of a test rollout is at most the success
   distance / larger than the failure distance; an aborted rollout (e.g. a fallen unicycle) is a
   failure and not a success;
@@ -89,11 +92,13 @@ def _search_name(run: RunDirectory, search: int | None) -> str:
     return f"{search:03d}"
 
 
-def learning_statistics(context: LearningContext, run: RunDirectory) -> dict[str, Any]:
-    """Interaction time, 'learned after' and the first always-successful trial (module doc)."""
+def learning_statistics(context: LearningContext, run: RunDirectory, search: int) -> dict[str, Any]:
+    """Interaction time, 'learned after' and the first always-successful trial (module doc) for
+    the policy of search ``search``."""
     rollouts = run.rollouts()
     durations = np.array([len(r.actions) * r.dt for r in rollouts])
-    interaction = float(durations.sum())
+    before = np.array([r.kind == "random" or r.policy_search < search for r in rollouts])
+    interaction = float(durations[before].sum())
     summaries = [
         run.read_group(f"searches/{name}")["summary"] for name in run.group_names("searches")
     ]
@@ -128,6 +133,7 @@ def learning_statistics(context: LearningContext, run: RunDirectory) -> dict[str
                 break
     return {
         "interaction_time_s": interaction,
+        "total_interaction_s": float(durations.sum()),
         "learned_after_s": learned_after_s,
         "learned_after_trials": learned_after_trials,
         "learned_after_search": learned_search,
@@ -203,7 +209,7 @@ def evaluate_run(
     summary = {
         "rollouts": count,
         "search": int(name),
-        **learning_statistics(context, run),
+        **learning_statistics(context, run, int(name)),
         "success_rate": None if success is None else float(np.mean(success)),
         "failure_rate": float(np.mean(failure)),
         "V_predicted": float(cost_mean.sum()),

@@ -179,7 +179,11 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
             f"after {summary['learned_after_s']:.1f} s ({summary['learned_after_trials']} trials)"
         )
     return [
-        ("interaction time", _format(summary["interaction_time_s"], " s")),
+        (
+            "interaction time (before the tested policy)",
+            _format(summary["interaction_time_s"], " s"),
+        ),
+        ("interaction time (with its trial)", _format(summary.get("total_interaction_s"), " s")),
         ("task learned (negligible error bars)", learned),
         (
             "every later trial succeeds from trial",

@@ -172,7 +172,8 @@ def test_evaluate_and_report_run_on_a_trained_run(trained: Path, capsys) -> None
         "V_empirical",
     }
     assert result["rollouts"] == 25
-    assert result["interaction_time_s"] == pytest.approx(1.0 + 0.8 + 0.8)
+    # The tested policy (search 2) learned from the random rollout and search 1's trial.
+    assert result["interaction_time_s"] == pytest.approx(1.0 + 0.8)
     assert 0.0 <= result["success_rate"] <= 1.0 and 0.0 <= result["failure_rate"] <= 1.0
     with RunDirectory.open(trained) as run:
         evaluation = run.read_group("evaluation")
