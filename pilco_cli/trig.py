@@ -32,6 +32,20 @@ __all__ = [
 ]
 
 
+def _damped_expm1(c: jnp.ndarray, half_sum: jnp.ndarray) -> jnp.ndarray:
+    """``exp(-half_sum) * (exp(c) - 1)`` for ``|c| <= half_sum`` (a covariance and the mean of the
+    two variances), accurate for small ``c`` and free of overflow for large variances: a long
+    prediction that has lost track of an angle reaches variances of hundreds, where ``expm1(c)``
+    alone overflows and ``0 * inf`` gave NaN. Both branches are finite, so gradients are too."""
+    large = jnp.abs(c) > 1.0
+    small_c = jnp.where(large, 0.0, c)
+    return jnp.where(
+        large,
+        jnp.exp(c - half_sum) - jnp.exp(-half_sum),
+        jnp.exp(-half_sum) * jnp.expm1(small_c),
+    )
+
+
 def sin_cos_moments(mean: jnp.ndarray, cov: jnp.ndarray) -> tuple[jnp.ndarray, ...]:
     """Exact mean and covariance of ``[sin(y), cos(y)]`` for ``y ~ N(mean, cov)`` (appendix A.1).
 
@@ -46,22 +60,23 @@ def sin_cos_moments(mean: jnp.ndarray, cov: jnp.ndarray) -> tuple[jnp.ndarray, .
         ``cov[v, [sin y, cos y]] = cov[v, y] @ expected_jacobian`` (Stein's lemma).
 
     The covariances are written as ``exp(-(s_i + s_j)/2) * expm1(+-c_ij) * (...)`` rather than as
-    ``E[product] - E E``, which keeps them accurate (and exactly zero) for small variances.
+    ``E[product] - E E``, which keeps them accurate (and exactly zero) for small variances, and
+    without overflow for large ones (:func:`_damped_expm1`).
     """
     variances = jnp.diagonal(cov)
     damping = jnp.exp(-0.5 * variances)
     expected_sin = damping * jnp.sin(mean)
     expected_cos = damping * jnp.cos(mean)
 
-    pair_damping = 0.5 * jnp.exp(-0.5 * (variances[:, None] + variances[None, :]))
-    grow = jnp.expm1(cov)  # exp(c_ij) - 1: from E[cos/sin(y_i - y_j)]
-    shrink = jnp.expm1(-cov)  # exp(-c_ij) - 1: from E[cos/sin(y_i + y_j)]
+    half_sum = 0.5 * (variances[:, None] + variances[None, :])
+    grow = _damped_expm1(cov, half_sum)  # from E[cos/sin(y_i - y_j)]
+    shrink = _damped_expm1(-cov, half_sum)  # from E[cos/sin(y_i + y_j)]
     mean_diff = mean[:, None] - mean[None, :]
     mean_sum = mean[:, None] + mean[None, :]
 
-    cov_sin_sin = pair_damping * (grow * jnp.cos(mean_diff) - shrink * jnp.cos(mean_sum))
-    cov_cos_cos = pair_damping * (grow * jnp.cos(mean_diff) + shrink * jnp.cos(mean_sum))
-    cov_sin_cos = pair_damping * (shrink * jnp.sin(mean_sum) + grow * jnp.sin(mean_diff))
+    cov_sin_sin = 0.5 * (grow * jnp.cos(mean_diff) - shrink * jnp.cos(mean_sum))
+    cov_cos_cos = 0.5 * (grow * jnp.cos(mean_diff) + shrink * jnp.cos(mean_sum))
+    cov_sin_cos = 0.5 * (shrink * jnp.sin(mean_sum) + grow * jnp.sin(mean_diff))
 
     sc_mean = jnp.concatenate([expected_sin, expected_cos])
     sc_cov = jnp.block([[cov_sin_sin, cov_sin_cos], [cov_sin_cos.T, cov_cos_cos]])

@@ -46,7 +46,7 @@ optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
   policy_iterations: 150
-  policy_restarts: 0
+  policy_restarts: 1  # a second search from a perturbed start, in a second thread
 evaluation:
   rollouts: 1000   # Algorithm 3
   duration: 6.3    # s; not stated: our choice, T_max, the span of Fig. 3.15

@@ -138,3 +138,15 @@ def test_replace_angles_gives_policy_inputs_of_the_cartpole():
     state = jnp.array([0.5, -0.1, 0.3, 2.0])
     inputs = augment(state, angle_map)[np.asarray(replace_angles_indices(4, layout.angle_indices))]
     np.testing.assert_allclose(inputs, [0.5, -0.1, 0.3, np.sin(2.0), np.cos(2.0)], rtol=1e-15)
+
+
+def test_large_variances_give_finite_moments_and_gradients() -> None:
+    """A prediction that lost track of an angle has variances of hundreds: the moments of sin/cos
+    tend to those of a uniform angle (means 0, variances 1/2) and stay finite, as do gradients."""
+    mean = jnp.array([0.3, -1.0])
+    cov = jnp.array([[870.0, 100.0], [100.0, 60.0]])
+    sc_mean, sc_cov, _ = sin_cos_moments(mean, cov)
+    np.testing.assert_allclose(np.asarray(sc_mean), 0.0, atol=1e-12)
+    np.testing.assert_allclose(np.diag(np.asarray(sc_cov)), 0.5, atol=1e-12)
+    gradient = jax.grad(lambda c: jnp.sum(sin_cos_moments(mean, c)[1]))(cov)
+    assert np.all(np.isfinite(np.asarray(gradient)))
