@@ -27,8 +27,6 @@ def _search(policy, **options):
         M0,
         S0,
         max_iterations=options.pop("max_iterations", 8),
-        restarts=options.pop("restarts", 0),
-        rng=np.random.default_rng(0),
         **options,
     )
 
@@ -36,7 +34,8 @@ def _search(policy, **options):
 @pytest.mark.slow
 def test_search_decreases_the_objective_and_restarts_keep_the_best() -> None:
     policy, _ = random_rbf_policy(cartpole_setup(), seed=2)
-    result = _search(policy, restarts=1)
+    fresh, _ = random_rbf_policy(cartpole_setup(), seed=9)
+    result = _search(policy, restart_policies=(fresh,))
     assert result.objective < result.initial_objective
     assert result.recovered == ""
     assert len(result.restart_objectives) == 2

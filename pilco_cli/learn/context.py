@@ -86,12 +86,14 @@ class LearningContext:
         grown = math.ceil(self.task.horizon.growth * horizon - 1e-9)
         return min(max(grown, horizon + 1), self.max_horizon)
 
-    def initial_policy(self):
+    def initial_policy(self, rng: np.random.Generator | None = None):
         """Footnote 20 of section 3.7: linear weights ~ N(0, 0.01); RBF centres from the
-        trig-augmented initial distribution, pseudo-targets ~ N(0, 0.01)."""
+        trig-augmented initial distribution, pseudo-targets ~ N(0, 0.01). Drawn from the run's
+        policy-initialisation stream unless another generator is given (restarts)."""
         from pilco_cli.trig import augment_moments, replace_angles_indices
 
-        rng = stream_rng(self.seed, Stream.POLICY_INIT)
+        if rng is None:
+            rng = stream_rng(self.seed, Stream.POLICY_INIT)
         d = len(self.learned_indices)
         keep = list(replace_angles_indices(d, self.angle_indices))
         mean, cov, _ = augment_moments(

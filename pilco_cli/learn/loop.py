@@ -225,6 +225,10 @@ def _one_search(context, run, search: int, policy, horizon: int, hyperparameters
     def progress(iteration: int, value: float) -> None:
         on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
 
+    restarts_rng = stream_rng(context.seed, Stream.POLICY_RESTARTS, search)
+    restart_policies = tuple(
+        context.initial_policy(restarts_rng) for _ in range(task.optimizer.policy_restarts)
+    )
     result = search_policy(
         context.setup,
         horizon,
@@ -235,8 +239,7 @@ def _one_search(context, run, search: int, policy, horizon: int, hyperparameters
         context.initial_mean,
         context.initial_cov,
         max_iterations=task.optimizer.policy_iterations,
-        restarts=task.optimizer.policy_restarts,
-        rng=stream_rng(context.seed, Stream.POLICY_RESTARTS, search),
+        restart_policies=restart_policies,
         fallback_policy=context.initial_policy(),
         on_iteration=progress,
     )

@@ -11,7 +11,8 @@ Recovery from numerical trouble, recorded in :class:`SearchResult`:
   with a zero gradient, so its line search backs off instead of crashing;
 - a search that ends with a non-finite objective, or worse than where it started, returns its
   starting parameters (``recovered = "kept start"``);
-- restarts from perturbed starting points (``restarts`` > 0) guard against poor local optima.
+- restarts from fresh random initialisations (``restart_policies``) guard against poor local
+  optima (the pendulum that never swings up), the best result is kept.
 """
 
 from __future__ import annotations
@@ -118,19 +119,17 @@ def search_policy(
     initial_cov: np.ndarray,
     *,
     max_iterations: int,
-    restarts: int,
-    rng: np.random.Generator,
-    perturbation: float = 0.1,
+    restart_policies: tuple = (),
     fallback_policy: Any = None,
     on_iteration: Callable[[int, float], None] | None = None,
 ) -> SearchResult:
-    """Minimise V (3.25) from ``start_policy`` and from ``restarts`` perturbed copies of it.
+    """Minimise V (3.25) from ``start_policy`` and from each of ``restart_policies`` (fresh
+    initialisations of the same structure); the lowest objective wins.
 
-    Perturbed starts add N(0, perturbation^2) noise to every flattened parameter, drawn from
-    ``rng``. When the objective is not finite at ``start_policy`` (the warm start does not suit
-    the new model), the search starts from ``fallback_policy`` (a fresh initialisation) instead,
-    recorded as ``recovered = "fresh start"``. ``on_iteration(iteration, objective)`` reports the
-    first search's progress.
+    When the objective is not finite at ``start_policy`` (the warm start does not suit the new
+    model), the search starts from ``fallback_policy`` (a fresh initialisation) instead, recorded
+    as ``recovered = "fresh start"``. ``on_iteration(iteration, objective)`` reports the first
+    search's progress.
     """
     began = time.perf_counter()
     m0 = jnp.asarray(initial_mean, dtype=jnp.float64)
@@ -148,8 +147,7 @@ def search_policy(
     template_flat, _ = ravel_pytree(start_policy)
     template_flat = np.asarray(template_flat, dtype=np.float64)
     starts = [template_flat] + [
-        template_flat + perturbation * rng.standard_normal(template_flat.shape)
-        for _ in range(restarts)
+        np.asarray(ravel_pytree(restart)[0], dtype=np.float64) for restart in restart_policies
     ]
 
     def run(index: int):
