@@ -284,6 +284,39 @@ def test_swaps_move_inducing_inputs_from_an_empty_region_to_the_data():
     assert sum(swapped_in) == 4
 
 
+@pytest.mark.parametrize("lengthscale", [1.0, 80.0])
+def test_one_swap_is_the_brute_force_swap_of_algorithm_5(lengthscale):
+    # Long length-scales make the data redundant: every training input is then explained by the
+    # inducing inputs up to a Schur complement k(x, x) - Q_xx below 1e-6 alpha^2.
+    rng, inputs, targets, hyper = problem(11, noise=0.01)
+    hyper = hyper._replace(log_lengthscales=np.full((NUM_TARGETS, DIM), np.log(lengthscale)))
+    start = inputs[rng.choice(NUM_POINTS, NUM_INDUCING, replace=False)]
+    state = _Problem(hyper, inputs, targets, 1e-8)
+    ones = np.ones(NUM_INDUCING)
+    removals = []
+    for index in range(NUM_INDUCING):
+        mask = ones.copy()
+        mask[index] = 0.0
+        removals.append(state.nlml(start, mask))
+    removed = int(np.argmin(removals))  # lines 4-8 of Algorithm 5
+    additions = []
+    for row in inputs:  # lines 9-12, over every training input
+        candidate = start.copy()
+        candidate[removed] = row
+        additions.append(state.nlml(candidate, ones))
+    before = state.nlml(start, ones)
+    assert min(additions) < before
+    result = swap_inducing_inputs(hyper, start, inputs, targets, max_swaps=1, jitter_floor=1e-8)
+    assert result.swaps == 1
+    assert result.nlml == pytest.approx(min(additions), rel=1e-12, abs=1e-12)
+    if lengthscale > 10:
+        mask = ones.copy()
+        mask[removed] = 0.0
+        whitened = state.statistics(start, mask)[1][4]
+        schur = np.exp(2 * hyper.log_signal_std)[:, None] - np.sum(whitened**2, axis=1)
+        assert np.max(schur / np.exp(2 * hyper.log_signal_std)[:, None]) < 1e-6
+
+
 @pytest.mark.parametrize("sign", [-1.0, 1.0])
 def test_estimated_nlml_changes_are_exact_with_every_coordinate(sign):
     rng, inputs, targets, hyper = problem(7)

@@ -43,6 +43,8 @@ from pilco_cli.gp.sparse import (
     with_stable_jitter,
 )
 
+MIN_SCHUR = 1e-12  # relative to alpha^2: below it, k(x, x) - Q_xx is rounding noise
+
 
 @dataclasses.dataclass(frozen=True)
 class SwapResult:
@@ -144,8 +146,9 @@ def addition_vectors(
     """u (n, n) of adding each training input as an inducing input, and which are valid.
 
     ``u_j = (K_nj - Q_nj) / s_j^{1/2}`` with ``s_j = prior_variance - Q_jj`` (prior_variance is
-    alpha^2 plus the K_MM jitter); a candidate with ``s_j <= min_schur`` (on top of an inducing
-    input already) is invalid.
+    alpha^2 plus the K_MM jitter); a candidate with ``s_j <= min_schur`` is invalid (s_j is
+    rounding noise there; s_j can be tiny and the candidate still useful when the data are
+    redundant, so the bound sits at the rounding level, not higher).
     """
     residual = gram_nn - whitened.T @ whitened
     schur = prior_variance - np.sum(whitened**2, axis=0)
@@ -262,7 +265,10 @@ def swap_inducing_inputs(
         addition = np.zeros(len(inputs))
         for e in range(len(gamma)):
             vectors, valid = addition_vectors(
-                whitened[e], grams_nn[e], problem.signal[e] + jitters[e], 1e-6 * problem.signal[e]
+                whitened[e],
+                grams_nn[e],
+                problem.signal[e] + jitters[e],
+                MIN_SCHUR * problem.signal[e],
             )
             change = estimated_changes(
                 gamma[e], projector[e], weights[e], diagonal[e], vectors, 1.0, exact_coordinates
