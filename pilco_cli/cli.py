@@ -284,8 +284,11 @@ def report(
         Path | None, typer.Option("--out", help="Output directory (default: RUN_DIR/report).")
     ] = None,
 ) -> None:
-    """Draw the distance histogram, the cost quantiles and the learning progress (PNG) and write
-    a markdown summary (Figures 3.14-3.16, Table 3.2)."""
+    """Draw the figures (PNG) and a markdown summary of an evaluated run.
+
+    The distance histogram, the predicted and empirical cost quantiles and the learning progress
+    (Figures 3.14-3.16) and the table of Table 3.2, in RUN_DIR/report/ or --out.
+    """
     from pilco_cli.report import write_report
 
     run = _open_run(run_dir)
