@@ -204,6 +204,7 @@ def swap_inducing_inputs(
     targets: np.ndarray,
     *,
     max_swaps: int = 20,
+    min_improvement: float = 0.0,
     removal_checks: int = 2,
     addition_checks: int = 4,
     exact_coordinates: int = 16,
@@ -214,8 +215,9 @@ def swap_inducing_inputs(
     Each round ranks all M removals and all n additions by the estimate of this module's
     docstring, evaluates the best ``removal_checks`` removals and then the best
     ``addition_checks`` additions exactly, and keeps the best exact pair if it lowers the exact
-    NLML summed over targets; otherwise the inducing inputs are left as they were and the loop
-    ends. At most ``max_swaps`` swaps. ``inputs`` (n, D), ``targets`` (n, E), float64 arrays.
+    NLML summed over targets by more than ``min_improvement`` (0: any decrease, as in Algorithm
+    5); otherwise the inducing inputs are left as they were and the loop ends. At most
+    ``max_swaps`` swaps. ``inputs`` (n, D), ``targets`` (n, E), float64 arrays.
     """
     inducing = np.array(inducing_inputs, dtype=np.float64)
     size = inducing.shape[0]
@@ -283,7 +285,7 @@ def swap_inducing_inputs(
             value = problem.nlml(candidate, full_mask)
             if value < best_value:
                 best_inducing, best_value = candidate, value
-        if best_inducing is None or not best_value < current:
+        if best_inducing is None or not best_value < current - min_improvement:
             break
         inducing, current = best_inducing, best_value
         swaps += 1
@@ -389,6 +391,7 @@ def fit_sparse(
     init_inducing: np.ndarray | None = None,
     max_iterations: int = 100,
     max_swaps: int = 20,
+    min_swap_improvement: float = 0.0,
     jitter_floor: float = JITTER_FLOOR,
 ) -> SparseGPModel:
     """FITC sparse GP (eqs. 2.29-2.31) with the full GP's hyperparameters, section 3.8.1.
@@ -396,7 +399,8 @@ def fit_sparse(
     Only the M = ``inducing_points`` inducing inputs, shared by the E targets, are fitted: from
     ``init_inducing`` (warm start, see :func:`initial_inducing_inputs`) or a random subset of
     the training inputs drawn with ``rng``, first by at most ``max_swaps`` swaps of Algorithm 5
-    (:func:`swap_inducing_inputs`), then by at most ``max_iterations`` L-BFGS-B iterations on the
+    (:func:`swap_inducing_inputs`; a swap must lower the NLML by more than
+    ``min_swap_improvement``), then by at most ``max_iterations`` L-BFGS-B iterations on the
     summed FITC NLML. Neither stage increases the NLML. Needs at least M training points (with
     fewer the full GP is the model). ``fit_info``: ``nlml_initial``, ``nlml_after_swaps``,
     ``nlml``, ``swaps``, ``exact_evaluations``, ``iterations``, ``evaluations``, ``converged``,
@@ -413,7 +417,13 @@ def fit_sparse(
     start = time.perf_counter()
     inducing = initial_inducing_inputs(inputs, inducing_points, rng, init_inducing)
     swapped = swap_inducing_inputs(
-        hyper, inducing, inputs, targets, max_swaps=max_swaps, jitter_floor=jitter_floor
+        hyper,
+        inducing,
+        inputs,
+        targets,
+        max_swaps=max_swaps,
+        min_improvement=min_swap_improvement,
+        jitter_floor=jitter_floor,
     )
     after_swaps = time.perf_counter()
     optimized, result = optimize_inducing_inputs(

@@ -171,8 +171,15 @@ def train(
             _apply_policy(context, run, policy, len(searches) - 1, horizon, on_event)
 
     for search in range(len(searches), task.policy_searches):
+        # Fresh restarts guard against a search stuck far from the target; once the previous
+        # search predicted success at its horizon, the warm start is better than any fresh start
+        # could become in one search, so the restarts are skipped (saving a core).
+        succeeded = bool(summaries) and (
+            float(summaries[-1]["final_cost_mean"]) < task.horizon.grow_below
+        )
+        restarts = 0 if succeeded else task.optimizer.policy_restarts
         summary, policy, hyperparameters, horizon = _one_search(
-            context, run, search, policy, horizon, hyperparameters, on_event
+            context, run, search, policy, horizon, hyperparameters, restarts, on_event
         )
         summaries.append(summary)
         _apply_policy(context, run, policy, search, horizon, on_event)
@@ -199,7 +206,9 @@ def _apply_policy(context, run, policy, search: int, horizon: int, on_event: Eve
     )
 
 
-def _one_search(context, run, search: int, policy, horizon: int, hyperparameters, on_event):
+def _one_search(
+    context, run, search: int, policy, horizon: int, hyperparameters, restarts: int, on_event
+):
     task = context.task
     stored = run.rollouts()
     data = [(r.observed, r.actions) for r in stored]
@@ -226,9 +235,7 @@ def _one_search(context, run, search: int, policy, horizon: int, hyperparameters
         on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
 
     restarts_rng = stream_rng(context.seed, Stream.POLICY_RESTARTS, search)
-    restart_policies = tuple(
-        context.initial_policy(restarts_rng) for _ in range(task.optimizer.policy_restarts)
-    )
+    restart_policies = tuple(context.initial_policy(restarts_rng) for _ in range(restarts))
     result = search_policy(
         context.setup,
         horizon,
@@ -278,6 +285,7 @@ def _one_search(context, run, search: int, policy, horizon: int, hyperparameters
         "iterations": result.iterations,
         "evaluations": result.evaluations,
         "recovered": result.recovered,
+        "restarts": restarts,
         "winner": result.winner,
     }
     run.write_group(

@@ -285,8 +285,8 @@ class OptimizerSpec(SpecModel):
     )
     policy_restarts: NonNegativeInteger = spec_field(
         0,
-        description="Extra policy searches per iteration from fresh random parameters; the "
-        "best result is kept.",
+        description="Extra policy searches per iteration from fresh random parameters, run "
+        "until a search first predicts success at its horizon; the best result is kept.",
     )
 
 
