@@ -23,14 +23,16 @@ from pilco_cli.systems import get_system, simulate
 STEPS, DT = 25, 0.1
 
 
-def cartpole_transitions(rollouts: int, seed: int) -> tuple[np.ndarray, np.ndarray]:
+def cartpole_transitions(
+    rollouts: int, seed: int, force: tuple[float, float] = (3.0, 10.0)
+) -> tuple[np.ndarray, np.ndarray]:
     """GP inputs (rollouts * STEPS, 6) and targets (.., 4) of rollouts under random forces."""
     rng = np.random.default_rng(seed)
     system = get_system("cartpole")
     params = system.default_params()
     frequency = rng.uniform(0.5, 3.0, size=(rollouts, 1))
     phase = rng.uniform(0, 2 * np.pi, size=(rollouts, 1))
-    amplitude = rng.uniform(3.0, 10.0, size=(rollouts, 1))
+    amplitude = rng.uniform(*force, size=(rollouts, 1))
 
     def controller(observed: np.ndarray, t: int) -> np.ndarray:
         return amplitude * np.sin(frequency * t * DT + phase)
@@ -63,9 +65,9 @@ def summary(model) -> str:
 
 def main(num_points: int = 500, inducing_points: int = 250) -> None:
     """Print fit times, NLMLs, test errors and moment-matching timings, full vs sparse."""
-    inputs, targets = cartpole_transitions(-(-(num_points + 50) // STEPS), seed=0)
+    inputs, targets = cartpole_transitions(-(-num_points // STEPS), seed=0)
     test_inputs, test_targets = cartpole_transitions(8, seed=1)
-    first, second = slice(0, num_points), slice(0, num_points + 50)
+    first = slice(0, num_points)
 
     start = time.perf_counter()
     full = gp.fit(inputs[first], targets[first], seed=0)
@@ -98,13 +100,28 @@ def main(num_points: int = 500, inducing_points: int = 250) -> None:
         f"sparse (M={inducing_points}) {1e3 * sparse_time:.1f} ms"
     )
 
+    # Algorithm 5's case: new experience in a region the inducing inputs do not cover yet.
+    new_inputs, new_targets = cartpole_transitions(2, seed=2, force=(15.0, 25.0))
+    grown_inputs = np.vstack([inputs[first], new_inputs])
+    grown_targets = np.vstack([targets[first], new_targets])
     start = time.perf_counter()
-    grown = gp.fit(inputs[second], targets[second], init=full.hyperparameters)
-    print(f"full GP refit n={num_points + 50} (warm): {time.perf_counter() - start:.1f} s")
-    warm = fit_sparse(
-        grown, inducing_points, rng=np.random.default_rng(1), init_inducing=model.inducing_inputs
+    grown = gp.fit(grown_inputs, grown_targets, init=full.hyperparameters)
+    print(
+        f"full GP refit n={len(grown_inputs)} with strong-force data: "
+        f"{time.perf_counter() - start:.1f} s"
     )
-    print(f"fit_sparse warm start, n={num_points + 50} (with compilation): {summary(warm)}")
+    for swaps in (20, 0):
+        warm = fit_sparse(
+            grown,
+            inducing_points,
+            rng=np.random.default_rng(1),
+            init_inducing=model.inducing_inputs,
+            max_swaps=swaps,
+        )
+        print(f"fit_sparse warm start, max_swaps={swaps}: {summary(warm)}")
+        mean, _ = warm.predict(new_inputs)
+        error = np.sqrt(np.mean((mean - grown.predict(new_inputs)[0]) ** 2, axis=0)) / scale
+        print(f"  RMSE / target std to the full GP on the new data: {np.round(error, 4).tolist()}")
 
 
 if __name__ == "__main__":

@@ -410,6 +410,18 @@ def test_duplicated_inputs_tiny_and_full_sized_inducing_sets():
             sparse_predictive(model), jnp.zeros(DIM), 0.3 * jnp.eye(DIM)
         )
         assert np.linalg.eigvalsh(np.asarray(covariance)).min() > 0.0
+    # Coincident inducing inputs make K_MM singular: without a jitter floor the ladder adds one.
+    # A pair of coincident inducing inputs with jitter delta acts as one with delta / 2, so the
+    # model is that of the distinct inducing inputs up to O(delta).
+    coincident = build_sparse_model(
+        inputs, targets, hyper, np.repeat(inputs[:3], 2, axis=0), jitter_floor=0.0
+    )
+    assert np.all(coincident.jitter > 0.0) and np.isfinite(coincident.nlml)
+    np.testing.assert_allclose(
+        coincident.nlml,
+        dense_fitc(hyper, inputs[:3], inputs, targets, coincident.jitter)[0].sum(),
+        rtol=1e-6,
+    )
     with pytest.raises(ValueError):
         fit_sparse(full, NUM_POINTS + 1, rng=np.random.default_rng(0))
     with pytest.raises(ValueError):

@@ -61,7 +61,8 @@ class FitcFactors(NamedTuple):
     projected: jnp.ndarray
 
 
-def _target_hyper(hyper: GPHyperparameters, target: int) -> tuple[jnp.ndarray, ...]:
+def target_hyperparameters(hyper: GPHyperparameters, target: int) -> tuple[jnp.ndarray, ...]:
+    """``(log_lengthscales (D,), log_signal_std, log_noise_std)`` of one target."""
     return hyper.log_lengthscales[target], hyper.log_signal_std[target], hyper.log_noise_std[target]
 
 
@@ -127,7 +128,7 @@ def nlml_per_target(
             mask,
             inputs,
             targets[:, target],
-            *_target_hyper(hyper, target),
+            *target_hyperparameters(hyper, target),
             jitters[target],
         )
         values.append(fitc_nlml(factors, targets[:, target]))
@@ -146,7 +147,7 @@ def _conditioned(inducing, inputs, targets, hyper, jitters):
     for target in range(targets.shape[1]):
         y = targets[:, target]
         factors = fitc_factors(
-            inducing, mask, inputs, y, *_target_hyper(hyper, target), jitters[target]
+            inducing, mask, inputs, y, *target_hyperparameters(hyper, target), jitters[target]
         )
         nlmls.append(fitc_nlml(factors, y))
         # B^{-1} = L^{-T} A^{-1} L^{-1}, so beta = L^{-T} chol_a^{-T} c and
@@ -298,7 +299,11 @@ def build_sparse_model(
     )
 
     def evaluate(jitters):
-        return _conditioned_jit(*arguments, jitters)
+        nlmls, betas, inverses = (
+            np.asarray(value) for value in _conditioned_jit(*arguments, jitters)
+        )
+        finite = np.isfinite(betas).all(axis=1) & np.isfinite(inverses).all(axis=(1, 2))
+        return np.where(finite, nlmls, np.nan), betas, inverses
 
     jitters, (nlmls, betas, inverses) = with_stable_jitter(
         evaluate, np.exp(2.0 * hyper.log_signal_std), jitter_floor

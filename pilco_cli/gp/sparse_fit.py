@@ -40,6 +40,7 @@ from pilco_cli.gp.sparse import (
     fitc_factors,
     nlml_per_target,
     nlml_per_target_jit,
+    target_hyperparameters,
     with_stable_jitter,
 )
 
@@ -66,12 +67,9 @@ def _statistics(inducing, mask, inputs, targets, hyper, jitters):
     rows = []
     for target in range(targets.shape[1]):
         y = targets[:, target]
-        hyper_target = (
-            hyper.log_lengthscales[target],
-            hyper.log_signal_std[target],
-            hyper.log_noise_std[target],
+        factors = fitc_factors(
+            inducing, mask, inputs, y, *target_hyperparameters(hyper, target), jitters[target]
         )
-        factors = fitc_factors(inducing, mask, inputs, y, *hyper_target, jitters[target])
         projector = solve(factors.chol_a, factors.whitened / factors.gamma, lower=True)
         weights = y / factors.gamma - projector.T @ (projector @ y)
         diagonal = 1.0 / factors.gamma - jnp.sum(projector**2, axis=0)
