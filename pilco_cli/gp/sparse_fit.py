@@ -195,6 +195,39 @@ class _Problem:
         return jitters, [np.asarray(value) for value in result]
 
 
+def _removal_estimates(stats, exact_coordinates: int) -> np.ndarray:
+    """Estimated NLML change (M,), summed over targets, of removing each inducing input."""
+    gamma, projector, weights, diagonal, whitened, chol_inv = stats
+    return sum(
+        estimated_changes(
+            gamma[e],
+            projector[e],
+            weights[e],
+            diagonal[e],
+            removal_vectors(whitened[e], chol_inv[e]),
+            -1.0,
+            exact_coordinates,
+        )
+        for e in range(len(gamma))
+    )
+
+
+def _addition_estimates(stats, jitters, grams_nn, signal, exact_coordinates: int) -> np.ndarray:
+    """Estimated NLML change (n,), summed over targets, of adding each training input (inf:
+    invalid), from the statistics of the set with the removed inducing input masked."""
+    gamma, projector, weights, diagonal, whitened, _ = stats
+    total = np.zeros(gamma.shape[1])
+    for e in range(len(gamma)):
+        vectors, valid = addition_vectors(
+            whitened[e], grams_nn[e], signal[e] + jitters[e], MIN_SCHUR * signal[e]
+        )
+        change = estimated_changes(
+            gamma[e], projector[e], weights[e], diagonal[e], vectors, 1.0, exact_coordinates
+        )
+        total += np.where(valid, change, np.inf)
+    return total
+
+
 def swap_inducing_inputs(
     hyperparameters: GPHyperparameters,
     inducing_inputs: np.ndarray,
@@ -218,6 +251,7 @@ def swap_inducing_inputs(
     ``max_swaps`` swaps. ``inputs`` (n, D), ``targets`` (n, E), float64 arrays.
     """
     inducing = np.array(inducing_inputs, dtype=np.float64)
+    inputs = np.asarray(inputs, dtype=np.float64)
     size = inducing.shape[0]
     problem = _Problem(hyperparameters, inputs, targets, jitter_floor)
     full_mask = np.ones(size)
@@ -236,19 +270,7 @@ def swap_inducing_inputs(
     )
     while swaps < max_swaps:
         _, stats = problem.statistics(inducing, full_mask)
-        gamma, projector, weights, diagonal, whitened, chol_inv = stats
-        removal = sum(
-            estimated_changes(
-                gamma[e],
-                projector[e],
-                weights[e],
-                diagonal[e],
-                removal_vectors(whitened[e], chol_inv[e]),
-                -1.0,
-                exact_coordinates,
-            )
-            for e in range(len(gamma))
-        )
+        removal = _removal_estimates(stats, exact_coordinates)
         best_removal, removed_nlml = None, np.inf
         for index in np.argsort(removal)[: max(removal_checks, 1)]:
             mask = full_mask.copy()
@@ -261,19 +283,7 @@ def swap_inducing_inputs(
         mask = full_mask.copy()
         mask[best_removal] = 0.0
         jitters, stats = problem.statistics(inducing, mask)
-        gamma, projector, weights, diagonal, whitened, _ = stats
-        addition = np.zeros(len(inputs))
-        for e in range(len(gamma)):
-            vectors, valid = addition_vectors(
-                whitened[e],
-                grams_nn[e],
-                problem.signal[e] + jitters[e],
-                MIN_SCHUR * problem.signal[e],
-            )
-            change = estimated_changes(
-                gamma[e], projector[e], weights[e], diagonal[e], vectors, 1.0, exact_coordinates
-            )
-            addition += np.where(valid, change, np.inf)
+        addition = _addition_estimates(stats, jitters, grams_nn, problem.signal, exact_coordinates)
         best_inducing, best_value = None, np.inf
         for index in np.argsort(addition)[: max(addition_checks, 1)]:
             if not np.isfinite(addition[index]):
