@@ -36,7 +36,7 @@ import numpy as np
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.learn.context import LearningContext, Stream, build_context, stream_rng
 from pilco_cli.learn.loop import abort_condition, make_controller, rollout_cost
-from pilco_cli.learn.serialize import dynamics_from_group, policy_from_group
+from pilco_cli.learn.serialize import dynamics_from_group, dynamics_predictive, policy_from_group
 from pilco_cli.spec import parse_task
 from pilco_cli.store import RunDirectory
 
@@ -150,7 +150,6 @@ def evaluate_run(
     search: int | None = None,
 ) -> EvaluationResult:
     """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction."""
-    from pilco_cli import gp
     from pilco_cli.propagate import predict_trajectory_jit
     from pilco_cli.systems.integrate import simulate
 
@@ -187,8 +186,7 @@ def evaluate_run(
     distance[valid] = distance_all[valid]
     cost[valid] = cost_all[valid]
 
-    model = dynamics_from_group(group["model"])
-    dynamics = gp.predictive(model, pad_to=gp.bucket_size(model.num_points))
+    dynamics = dynamics_predictive(dynamics_from_group(group["model"]))
     prediction = predict_trajectory_jit(
         context.setup,
         steps,

@@ -25,7 +25,7 @@ from pilco_cli.store import RunDirectory
 ROOT = Path(__file__).resolve().parents[1]
 
 
-def _cheap_task(path: Path, searches: int = 2) -> Path:
+def _cheap_task(path: Path, searches: int = 2, **changes) -> Path:
     data = yaml.safe_load((ROOT / "tasks" / "cartpole.yaml").read_text())
     data.update(
         name="cartpole-cheap",
@@ -36,6 +36,7 @@ def _cheap_task(path: Path, searches: int = 2) -> Path:
         optimizer={"gp_iterations": 30, "policy_iterations": 6, "policy_restarts": 1},
     )
     data["evaluation"].update(rollouts=30, duration=1.2)
+    data.update(changes)
     path.write_text(yaml.safe_dump(data, sort_keys=False))
     return path
 
@@ -197,3 +198,21 @@ def test_evaluate_on_a_missing_run_is_one_line_exit_2(tmp_path: Path, capsys) ->
     assert main(["evaluate", str(tmp_path / "nothing")]) == 2
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "nothing" in err[0]
+
+
+@pytest.mark.slow
+def test_above_the_threshold_the_dynamics_model_is_sparse(tmp_path: Path, capsys) -> None:
+    model = {"sparse": {"inducing_points": 12, "threshold": 15}}
+    task = _cheap_task(tmp_path / "task.yaml", searches=3, model=model)
+    assert main(["train", str(task), "--run-dir", str(tmp_path / "run")]) == 0
+    with RunDirectory.open(tmp_path / "run") as run:
+        first, second, third = (run.read_group(f"searches/{i:03d}") for i in range(3))
+    assert int(first["summary"]["n"]) == 10 and not first["summary"]["sparse"]
+    assert "inducing_inputs" not in first["model"]
+    for group in (second, third):  # 18 and 26 points: FITC with 12 inducing inputs
+        assert group["summary"]["sparse"]
+        assert group["model"]["inducing_inputs"].shape == (12, 6)
+        assert np.all(np.isfinite(group["prediction"]["cost_mean"]))
+    capsys.readouterr()  # the training display
+    assert main(["evaluate", str(tmp_path / "run"), "--json", "--rollouts", "10"]) == 0
+    assert json.loads(capsys.readouterr().out)["rollouts"] == 10

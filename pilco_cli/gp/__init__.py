@@ -24,6 +24,8 @@ from pilco_cli.gp.model import (
     predictive,
 )
 from pilco_cli.gp.moments import moment_match, moment_match_core
+from pilco_cli.gp.sparse import SparseGPModel, build_sparse_model, sparse_nlml, sparse_predictive
+from pilco_cli.gp.sparse_fit import fit_sparse, swap_inducing_inputs
 from pilco_cli.gp.training import barrier_penalty, fit, negative_log_marginal_likelihood
 
 __all__ = [
@@ -31,10 +33,13 @@ __all__ = [
     "GPHyperparameters",
     "GPModel",
     "PredictiveGP",
+    "SparseGPModel",
     "barrier_penalty",
     "bucket_size",
     "build_model",
+    "build_sparse_model",
     "fit",
+    "fit_sparse",
     "gram_matrix",
     "moment_match",
     "moment_match_core",
@@ -44,4 +49,7 @@ __all__ = [
     "se_ard",
     "se_ard_gram",
     "se_ard_gram_per_target",
+    "sparse_nlml",
+    "sparse_predictive",
+    "swap_inducing_inputs",
 ]

@@ -31,6 +31,7 @@ class Stream(IntEnum):
     POLICY_RESTARTS = 3
     GP_FIT = 4
     EVALUATION = 5
+    SPARSE_FIT = 6
 
 
 def stream_rng(seed: int, stream: Stream, index: int = 0) -> np.random.Generator:

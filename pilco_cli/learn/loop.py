@@ -25,6 +25,7 @@ from pilco_cli.learn.context import LearningContext, Stream, stream_rng
 from pilco_cli.learn.data import policy_features, training_set
 from pilco_cli.learn.policy_search import search_policy
 from pilco_cli.learn.serialize import (
+    dynamics_predictive,
     hyperparameters_from_group,
     model_group,
     policy_from_group,
@@ -161,11 +162,13 @@ def train(
     policy = context.initial_policy()
     horizon = context.initial_horizon
     hyperparameters = None
+    inducing = None
     if searches:
         last = run.read_group(f"searches/{searches[-1]}")
         policy = policy_from_group(last["policy"])
         horizon = int(last["summary"]["next_horizon"])
         hyperparameters = hyperparameters_from_group(last["model"])
+        inducing = last["model"].get("inducing_inputs")
         policy_rollouts = sum(1 for r in run.rollouts() if r.kind == "policy")
         if policy_rollouts < len(searches):
             _apply_policy(context, run, policy, len(searches) - 1, horizon, on_event)
@@ -178,9 +181,11 @@ def train(
             float(summaries[-1]["final_cost_mean"]) < task.horizon.grow_below
         )
         restarts = 0 if succeeded else task.optimizer.policy_restarts
-        summary, policy, hyperparameters, horizon = _one_search(
-            context, run, search, policy, horizon, hyperparameters, restarts, on_event
+        summary, policy, dynamics_model, horizon = _one_search(
+            context, run, search, policy, horizon, hyperparameters, inducing, restarts, on_event
         )
+        hyperparameters = dynamics_model.hyperparameters
+        inducing = getattr(dynamics_model, "inducing_inputs", None)
         summaries.append(summary)
         _apply_policy(context, run, policy, search, horizon, on_event)
     return summaries
@@ -207,7 +212,15 @@ def _apply_policy(context, run, policy, search: int, horizon: int, on_event: Eve
 
 
 def _one_search(
-    context, run, search: int, policy, horizon: int, hyperparameters, restarts: int, on_event
+    context,
+    run,
+    search: int,
+    policy,
+    horizon: int,
+    hyperparameters,
+    inducing,
+    restarts: int,
+    on_event,
 ):
     task = context.task
     stored = run.rollouts()
@@ -226,10 +239,20 @@ def _one_search(
         **task.model.fit_options(),
         max_iterations=task.optimizer.gp_iterations,
     )
+    sparse = task.model.sparse
+    if len(inputs) > max(sparse.threshold, sparse.inducing_points):
+        # Section 3.8.1: the full GP's hyperparameters, inducing inputs optimised (Algorithm 5),
+        # warm-started from the previous search's inducing inputs.
+        model = gp.fit_sparse(
+            model,
+            sparse.inducing_points,
+            rng=stream_rng(context.seed, Stream.SPARSE_FIT, search),
+            init_inducing=None if inducing is None else np.asarray(inducing),
+        )
     fit_seconds = time.perf_counter() - began
     on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
 
-    dynamics = gp.predictive(model, pad_to=gp.bucket_size(len(inputs)))
+    dynamics = dynamics_predictive(model)
 
     def progress(iteration: int, value: float) -> None:
         on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
@@ -272,6 +295,7 @@ def _one_search(
     summary = {
         "search": search,
         "n": len(inputs),
+        "sparse": isinstance(model, gp.SparseGPModel),
         "horizon": horizon,
         "next_horizon": next_horizon,
         "objective": result.objective,
@@ -308,4 +332,4 @@ def _one_search(
         },
     )
     on_event("search_done", summary)
-    return summary, policy, model.hyperparameters, next_horizon
+    return summary, policy, model, next_horizon

@@ -4,8 +4,9 @@
 (``centres``, ``pseudo_targets``, ``log_lengthscales`` or ``weights``, ``offset``).
 ``model/``: ``inputs`` (n, D), ``targets`` (n, E), ``log_lengthscales`` (E, D),
 ``log_signal_std`` (E,), ``log_noise_std`` (E,), ``jitter`` (E,) and, when fitted, the fit's
-``nlml`` and ``iterations`` per output. The model is rebuilt exactly from data and
-hyperparameters.
+``nlml`` and ``iterations`` per output. A sparse model (above the task's threshold, section 3.8.1)
+adds its ``inducing_inputs`` (M, D_in) and ``sparse_nlml``. The model is rebuilt exactly from data,
+hyperparameters (and inducing inputs).
 """
 
 from __future__ import annotations
@@ -37,7 +38,7 @@ def policy_from_group(group: dict[str, Any]):
     return cls(**{name: np.asarray(group[name], dtype=np.float64) for name in cls._fields})
 
 
-def model_group(model: gp.GPModel) -> dict[str, Any]:
+def model_group(model: gp.GPModel | gp.SparseGPModel) -> dict[str, Any]:
     """The stored form of a dynamics model: training data, hyperparameters, jitter, fit info."""
     hyper = model.hyperparameters
     group: dict[str, Any] = {
@@ -48,6 +49,10 @@ def model_group(model: gp.GPModel) -> dict[str, Any]:
         "log_noise_std": np.asarray(hyper.log_noise_std),
         "jitter": np.asarray(model.jitter),
     }
+    if isinstance(model, gp.SparseGPModel):
+        group["inducing_inputs"] = np.asarray(model.inducing_inputs)
+        group["sparse_nlml"] = float(model.nlml)
+        return group
     if model.fit_info is not None:
         group["nlml"] = np.asarray(model.fit_info.nlml)
         group["iterations"] = np.asarray(model.fit_info.iterations)
@@ -64,10 +69,24 @@ def hyperparameters_from_group(group: dict[str, Any]) -> gp.GPHyperparameters:
     )
 
 
-def dynamics_from_group(group: dict[str, Any]) -> gp.GPModel:
+def dynamics_from_group(group: dict[str, Any]) -> gp.GPModel | gp.SparseGPModel:
     """The stored dynamics model, rebuilt from its data and hyperparameters."""
+    if "inducing_inputs" in group:
+        return gp.build_sparse_model(
+            np.asarray(group["inputs"]),
+            np.asarray(group["targets"]),
+            hyperparameters_from_group(group),
+            np.asarray(group["inducing_inputs"]),
+        )
     return gp.build_model(
         np.asarray(group["inputs"]),
         np.asarray(group["targets"]),
         hyperparameters_from_group(group),
     )
+
+
+def dynamics_predictive(model: gp.GPModel | gp.SparseGPModel) -> gp.PredictiveGP:
+    """The padded predictive representation the propagation uses, full or sparse alike."""
+    if isinstance(model, gp.SparseGPModel):
+        return gp.sparse_predictive(model, pad_to=gp.bucket_size(model.num_points))
+    return gp.predictive(model, pad_to=gp.bucket_size(model.num_points))
