@@ -16,7 +16,12 @@ from problems import cartpole_setup, random_dynamics, random_rbf_policy
 
 from pilco_cli import gp
 from pilco_cli._jax import jax, jnp
-from pilco_cli.policies import preliminary_actions, preliminary_moments, prepare_policy
+from pilco_cli.policies import (
+    init_linear_policy,
+    preliminary_actions,
+    preliminary_moments,
+    prepare_policy,
+)
 from pilco_cli.propagate import (
     objective_value_and_grad,
     policy_objective,
@@ -96,12 +101,21 @@ def test_one_step_agrees_with_monte_carlo_of_each_stage(first_order_hold: bool) 
     _assert_moments(successor, new_mean, new_cov)
 
 
-def test_objective_gradient_matches_central_differences() -> None:
-    setup = cartpole_setup()
+@pytest.mark.parametrize(("policy_kind", "first_order_hold"), [("rbf", False), ("linear", True)])
+def test_objective_gradient_matches_central_differences(
+    policy_kind: str, first_order_hold: bool
+) -> None:
+    """dV/dpsi of (3.25) against central differences, for every policy parameter."""
+    setup = cartpole_setup(first_order_hold)
     dynamics = random_dynamics(setup, 25, seed=3)
     policy, config = random_rbf_policy(setup, seed=4)
-    m0 = np.array([0.0, 0.0, 0.0, 0.3])
-    S0 = 0.02 * np.eye(4)
+    if policy_kind == "linear":
+        rng = np.random.default_rng(4)
+        policy = init_linear_policy(rng, len(setup.policy_inputs), setup.action_dim)
+        policy = policy._replace(weights=rng.normal(size=policy.weights.shape))
+    m0 = np.concatenate([[0.0, 0.0, 0.0, 0.3], np.zeros(setup.propagated_dim - 4)])
+    S0 = np.zeros((setup.propagated_dim,) * 2)
+    S0[:4, :4] = 0.02 * np.eye(4)  # the previous action starts known (u_{-1} = 0)
     horizon, exploration = 4, -0.2
     value, grad = objective_value_and_grad(
         setup, horizon, exploration, policy, config, dynamics, m0, S0
@@ -115,8 +129,7 @@ def test_objective_gradient_matches_central_differences() -> None:
         )
     )
     assert np.isclose(float(objective(flat)), float(value), rtol=1e-12)
-    rng = np.random.default_rng(0)
-    for index in rng.choice(flat.size, size=25, replace=False):
+    for index in range(flat.size):
         step = 1e-5 * max(1.0, abs(float(flat[index])))
         plus = float(objective(flat.at[index].add(step)))
         minus = float(objective(flat.at[index].add(-step)))
