@@ -36,7 +36,12 @@ import numpy as np
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.learn.context import LearningContext, Stream, build_context, stream_rng
 from pilco_cli.learn.loop import abort_condition, make_controller, rollout_cost
-from pilco_cli.learn.serialize import dynamics_from_group, dynamics_predictive, policy_from_group
+from pilco_cli.learn.serialize import (
+    dynamics_from_group,
+    dynamics_predictive,
+    measurement_variance,
+    policy_from_group,
+)
 from pilco_cli.spec import parse_task
 from pilco_cli.store import RunDirectory
 
@@ -186,7 +191,8 @@ def evaluate_run(
     distance[valid] = distance_all[valid]
     cost[valid] = cost_all[valid]
 
-    dynamics = dynamics_predictive(dynamics_from_group(group["model"]))
+    model = dynamics_from_group(group["model"])
+    dynamics = dynamics_predictive(model)
     prediction = predict_trajectory_jit(
         context.setup,
         steps,
@@ -195,6 +201,7 @@ def evaluate_run(
         dynamics,
         context.initial_mean,
         context.initial_cov,
+        measurement_variance(model, context.setup.propagated_dim),
     )
     cost_mean = np.asarray(prediction.cost_mean)
     cost_var = np.asarray(prediction.cost_var)

@@ -134,20 +134,42 @@ def state_action_joint(
     policy_config: PolicyConfig,
     mean: jnp.ndarray,
     cov: jnp.ndarray,
+    measurement_var: jnp.ndarray | None = None,
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """p(s) -> the joint Gaussian of v = [s, sin(A s), cos(A s), u] (Figure 3.8, steps 1-2).
 
-    ``prepared_policy`` is :func:`pilco_cli.policies.prepare_policy` of the policy.
+    ``prepared_policy`` is :func:`pilco_cli.policies.prepare_policy` of the policy. With
+    ``measurement_var`` (Ds,), the policy acts on a measured state s + nu, nu ~ N(0,
+    diag(measurement_var)) independent of s, as on the real system (section 3.8.2: the controller
+    sees noisy measurements); the GP still sees the latent state.
     """
-    # 1. Trigonometric augmentation (appendix A.1), exact moments.
-    v_mean, v_cov, _ = augment_moments(mean, cov, jnp.asarray(setup.angle_selector))
+    angle_selector = jnp.asarray(setup.angle_selector)
+    p_idx = np.asarray(setup.policy_inputs)
+    if measurement_var is None:
+        # 1. Trigonometric augmentation (appendix A.1), exact moments.
+        v_mean, v_cov, _ = augment_moments(mean, cov, angle_selector)
+        p_mean, p_cov = v_mean[p_idx], v_cov[np.ix_(p_idx, p_idx)]
+        cov_v_p = v_cov[:, p_idx]
+    else:
+        # The latent state s and the measurement s + nu are jointly Gaussian; augmenting both at
+        # once gives the exact joint of v = [s, sin, cos] and the policy's measured inputs.
+        ds, k = setup.propagated_dim, len(setup.angle_indices)
+        both_mean = jnp.concatenate([mean, mean])
+        both_cov = jnp.block([[cov, cov], [cov, cov + jnp.diag(measurement_var)]])
+        both_selector = jnp.kron(jnp.eye(2), angle_selector)
+        w_mean, w_cov, _ = augment_moments(both_mean, both_cov, both_selector)
+        # w = [s, s+nu, sin(A s), sin(A (s+nu)), cos(A s), cos(A (s+nu))].
+        v_idx = np.concatenate(
+            [np.arange(ds), 2 * ds + np.arange(k), 2 * ds + 2 * k + np.arange(k)]
+        )
+        measured = np.concatenate([ds + np.arange(ds), v_idx[ds:] + k])
+        v_mean, v_cov = w_mean[v_idx], w_cov[np.ix_(v_idx, v_idx)]
+        p_mean = w_mean[measured[p_idx]]
+        p_cov = w_cov[np.ix_(measured[p_idx], measured[p_idx])]
+        cov_v_p = w_cov[np.ix_(v_idx, measured[p_idx])]
     # 2. The policy on its inputs (3.7-3.12), then its covariance with the rest of v.
-    p_idx = jnp.asarray(setup.policy_inputs)
-    p_cov = v_cov[jnp.ix_(p_idx, p_idx)]
-    u_mean, u_cov, cov_p_u = prepared_policy_moments(
-        prepared_policy, policy_config, v_mean[p_idx], p_cov
-    )
-    cov_v_u = _chain(v_cov[:, p_idx], p_cov, cov_p_u)
+    u_mean, u_cov, cov_p_u = prepared_policy_moments(prepared_policy, policy_config, p_mean, p_cov)
+    cov_v_u = _chain(cov_v_p, p_cov, cov_p_u)
     v_mean = jnp.concatenate([v_mean, u_mean])
     v_cov = jnp.block([[v_cov, cov_v_u], [cov_v_u.T, _symmetrise(u_cov)]])
     return v_mean, v_cov
@@ -207,9 +229,11 @@ def predict_trajectory(
     dynamics: PredictiveGP,
     initial_mean: jnp.ndarray,
     initial_cov: jnp.ndarray,
+    measurement_var: jnp.ndarray | None = None,
 ) -> Prediction:
     """The long-term prediction p(s_0), ..., p(s_T) and the cost moments of each (3.2, 3.20-3.24).
 
+    ``measurement_var``: the policy acts on measured states (see :func:`state_action_joint`).
     The scan body is checkpointed: memory stays flat in the horizon at about the same speed.
     """
 
@@ -218,7 +242,9 @@ def predict_trajectory(
     @jax.checkpoint
     def body(carry, _):
         mean, cov = carry
-        v_mean, v_cov = state_action_joint(setup, prepared, policy_config, mean, cov)
+        v_mean, v_cov = state_action_joint(
+            setup, prepared, policy_config, mean, cov, measurement_var
+        )
         new_mean, new_cov = successor_state(setup, dynamics, v_mean, v_cov)
         cost_mean, cost_var = _state_cost(setup, new_mean, new_cov)
         return (new_mean, new_cov), (new_mean, new_cov, cost_mean, cost_var)
@@ -252,10 +278,11 @@ def policy_objective(
     dynamics: PredictiveGP,
     initial_mean: jnp.ndarray,
     initial_cov: jnp.ndarray,
+    measurement_var: jnp.ndarray | None = None,
 ) -> jnp.ndarray:
     """The objective (3.25) of a policy under the dynamics model, from p(s_0)."""
     prediction = predict_trajectory(
-        setup, horizon, policy, policy_config, dynamics, initial_mean, initial_cov
+        setup, horizon, policy, policy_config, dynamics, initial_mean, initial_cov, measurement_var
     )
     return objective_from_prediction(prediction, exploration)
 
@@ -265,7 +292,8 @@ def policy_objective(
 objective_value_and_grad = jax.jit(
     jax.value_and_grad(policy_objective, argnums=3), static_argnums=(0, 1, 2, 4)
 )
-"""(setup, horizon, b, policy, config, dynamics, m0, S0) -> (V, dV/dpolicy); jit-compiled."""
+"""(setup, horizon, b, policy, config, dynamics, m0, S0[, measurement_var]) -> (V, dV/dpolicy);
+jit-compiled."""
 
 predict_trajectory_jit = jax.jit(predict_trajectory, static_argnums=(0, 1, 3))
 """Jit-compiled :func:`predict_trajectory` (setup, horizon, policy config static)."""

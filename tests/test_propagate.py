@@ -18,6 +18,7 @@ from pilco_cli import gp
 from pilco_cli._jax import jax, jnp
 from pilco_cli.policies import (
     init_linear_policy,
+    policy_actions,
     preliminary_actions,
     preliminary_moments,
     prepare_policy,
@@ -170,3 +171,35 @@ def test_prediction_starts_at_the_initial_distribution_and_costs_are_valid() -> 
     assert np.all(np.asarray(prediction.cost_var) >= -1e-12)
     for cov in np.asarray(prediction.state_cov):
         assert np.all(np.linalg.eigvalsh(cov) > -1e-10)
+
+
+def test_policy_on_measured_states() -> None:
+    """With measurement noise the policy acts on s + nu: zero noise reproduces the noise-free
+    joint, and with noise the action moments and cov[s, u] follow sampling of the true noisy
+    controller (within the moment matching of the RBF network and of the sine, ~2 %)."""
+    setup = cartpole_setup()
+    policy, config = random_rbf_policy(setup, seed=6)
+    prepared = prepare_policy(policy, config)
+    rng = np.random.default_rng(11)
+    mean = np.array([0.1, -0.2, 0.3, 2.5])
+    cov = np.diag([0.02, 0.05, 0.1, 0.03])
+    exact = state_action_joint(setup, prepared, config, mean, cov)
+    zero_noise = state_action_joint(setup, prepared, config, mean, cov, jnp.zeros(4))
+    for a, b in zip(exact, zero_noise, strict=True):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)
+
+    noise = np.array([0.05, 0.05, 0.1, 0.05]) ** 2
+    v_mean, v_cov = (
+        np.asarray(a) for a in state_action_joint(setup, prepared, config, mean, cov, noise)
+    )
+    s = rng.multivariate_normal(mean, cov, SAMPLES)
+    measured = s + np.sqrt(noise) * rng.standard_normal(s.shape)
+    features = np.hstack([measured[:, :3], np.sin(measured[:, 3:]), np.cos(measured[:, 3:])])
+    u = np.asarray(policy_actions(policy, config, jnp.asarray(features)))[:, 0]
+    u_index = v_mean.size - 1
+    assert abs(v_mean[u_index] - u.mean()) <= 0.02 * u.std()
+    assert v_cov[u_index, u_index] == pytest.approx(u.var(), rel=0.02)
+    sample_cross = ((s - s.mean(0)) * (u - u.mean())[:, None]).mean(0)
+    np.testing.assert_allclose(v_cov[:4, u_index], sample_cross, rtol=0.03, atol=0.01 * u.std())
+    # The noise decorrelates action and state: |cov[s, u]| shrinks against the noise-free joint.
+    assert np.linalg.norm(v_cov[:4, u_index]) < np.linalg.norm(np.asarray(exact[1])[:4, -1])

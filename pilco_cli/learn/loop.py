@@ -27,6 +27,7 @@ from pilco_cli.learn.policy_search import search_policy
 from pilco_cli.learn.serialize import (
     dynamics_predictive,
     hyperparameters_from_group,
+    measurement_variance,
     model_group,
     policy_from_group,
     policy_group,
@@ -253,6 +254,7 @@ def _one_search(
     on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
 
     dynamics = dynamics_predictive(model)
+    noise = measurement_variance(model, context.setup.propagated_dim)
 
     def progress(iteration: int, value: float) -> None:
         on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
@@ -271,6 +273,7 @@ def _one_search(
         max_iterations=task.optimizer.policy_iterations,
         restart_policies=restart_policies,
         fallback_policy=context.initial_policy(),
+        measurement_var=noise,
         on_iteration=progress,
     )
     policy = result.policy
@@ -284,6 +287,7 @@ def _one_search(
         dynamics,
         context.initial_mean,
         context.initial_cov,
+        noise,
     )
     predict_seconds = time.perf_counter() - began
     cost_mean = np.asarray(prediction.cost_mean)

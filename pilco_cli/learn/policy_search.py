@@ -58,20 +58,22 @@ class SearchResult(NamedTuple):
 class _Objective:
     """Flattened-parameter view of the jitted objective, counting evaluations (thread-local)."""
 
-    def __init__(self, setup, horizon, exploration, config, dynamics, m0, S0, template, stop):
+    def __init__(
+        self, setup, horizon, exploration, config, dynamics, m0, S0, noise, template, stop
+    ):
         flat, self.unravel = ravel_pytree(template)
         self.stop = stop
         self.size = flat.shape[0]
-        self.args = (setup, horizon, exploration, config, dynamics, m0, S0)
+        self.args = (setup, horizon, exploration, config, dynamics, m0, S0, noise)
         self.evaluations = 0
 
     def __call__(self, flat: np.ndarray) -> tuple[float, np.ndarray]:
         if self.stop.is_set():
             raise _Stopped
-        setup, horizon, exploration, config, dynamics, m0, S0 = self.args
+        setup, horizon, exploration, config, dynamics, m0, S0, noise = self.args
         policy = self.unravel(jnp.asarray(flat))
         value, grad = objective_value_and_grad(
-            setup, horizon, exploration, policy, config, dynamics, m0, S0
+            setup, horizon, exploration, policy, config, dynamics, m0, S0, noise
         )
         self.evaluations += 1
         value = float(value)
@@ -121,6 +123,7 @@ def search_policy(
     max_iterations: int,
     restart_policies: tuple = (),
     fallback_policy: Any = None,
+    measurement_var: np.ndarray | None = None,
     on_iteration: Callable[[int, float], None] | None = None,
 ) -> SearchResult:
     """Minimise V (3.25) from ``start_policy`` and from each of ``restart_policies`` (fresh
@@ -129,17 +132,18 @@ def search_policy(
     When the objective is not finite at ``start_policy`` (the warm start does not suit the new
     model), the search starts from ``fallback_policy`` (a fresh initialisation) instead, recorded
     as ``recovered = "fresh start"``. ``on_iteration(iteration, objective)`` reports the first
-    search's progress.
+    search's progress. ``measurement_var``: the policy acts on measured states (propagate).
     """
     began = time.perf_counter()
     m0 = jnp.asarray(initial_mean, dtype=jnp.float64)
     S0 = jnp.asarray(initial_cov, dtype=jnp.float64)
+    noise = None if measurement_var is None else jnp.asarray(measurement_var, dtype=jnp.float64)
     lock = threading.Lock()
     stop = threading.Event()
     recovered = ""
     if fallback_policy is not None:
         probe = _Objective(
-            setup, horizon, exploration, config, dynamics, m0, S0, start_policy, stop
+            setup, horizon, exploration, config, dynamics, m0, S0, noise, start_policy, stop
         )
         start_value, _ = probe(np.asarray(ravel_pytree(start_policy)[0]))
         if start_value >= _NON_FINITE_PENALTY:
@@ -152,7 +156,7 @@ def search_policy(
 
     def run(index: int):
         objective = _Objective(
-            setup, horizon, exploration, config, dynamics, m0, S0, start_policy, stop
+            setup, horizon, exploration, config, dynamics, m0, S0, noise, start_policy, stop
         )
         report = None
         if index == 0 and on_iteration is not None:

@@ -90,3 +90,14 @@ def dynamics_predictive(model: gp.GPModel | gp.SparseGPModel) -> gp.PredictiveGP
     if isinstance(model, gp.SparseGPModel):
         return gp.sparse_predictive(model, pad_to=gp.bucket_size(model.num_points))
     return gp.predictive(model, pad_to=gp.bucket_size(model.num_points))
+
+
+def measurement_variance(model: gp.GPModel | gp.SparseGPModel, propagated_dim: int) -> np.ndarray:
+    """The measurement noise the policy sees in the propagation, per propagated-state entry.
+
+    The GP's targets are differences of two measured states, so its learned noise variance is
+    about twice the measurement noise variance: half of it (as PILCO's implementation does), and
+    0 for the previous action under first-order hold (it is known exactly).
+    """
+    variance = 0.5 * np.exp(2.0 * np.asarray(model.hyperparameters.log_noise_std))
+    return np.concatenate([variance, np.zeros(propagated_dim - variance.size)])
