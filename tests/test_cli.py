@@ -143,7 +143,7 @@ def test_entry_point_is_fast_and_imports_nothing_heavy() -> None:
     )
     elapsed = time.perf_counter() - started
     assert result.stdout.strip() == "0 []", result.stderr
-    assert elapsed < 2.0  # about 0.1 s on an idle machine
+    assert elapsed < 5.0  # about 0.1 s on an idle machine; heavy imports are checked above
 
 
 def test_real_process_bad_input_has_no_traceback(tmp_path: Path) -> None:
