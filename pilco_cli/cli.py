@@ -219,7 +219,13 @@ def train(
         task = load_task(task_file)
         run, task = _create_run(task, run_dir, seed)
     console = Console()
-    previous = signal.signal(signal.SIGTERM, _raise_interrupt)
+    stop_requested: list[int] = []
+
+    def interrupt(signum: int, frame: object) -> None:
+        stop_requested.append(signum)
+        raise KeyboardInterrupt
+
+    previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
     try:
         with run:
             context = run_context(run)
@@ -229,20 +235,21 @@ def train(
             display.preload(run)
             with display:
                 train_loop(context, run, on_event=display)
-    except KeyboardInterrupt:
+    except BaseException:
+        # The interrupt may surface as another exception from inside a library call (an
+        # optimiser or a compiled computation); what is complete is stored either way.
+        if not stop_requested:
+            raise
         console.print(
             f"interrupted: everything completed is stored in {run.path}; "
             f"continue with `pilco train --resume {run.path}`"
         )
         return EXIT_INTERRUPTED
     finally:
-        signal.signal(signal.SIGTERM, previous)
+        for sig, handler in previous.items():
+            signal.signal(sig, handler)
     console.print(f"run directory: {run.path}")
     return EXIT_OK
-
-
-def _raise_interrupt(signum: int, frame: object) -> None:
-    raise KeyboardInterrupt
 
 
 @app.command()
