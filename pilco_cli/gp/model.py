@@ -146,18 +146,32 @@ def predictive(model: GPModel, pad_to: int | None = None) -> PredictiveGP:
     ``pad_to=model.num_points`` for no padding. Padded inputs are zeros, and their ``beta`` and
     ``inv_gram`` entries are exactly 0, so they contribute nothing to any prediction.
     """
-    n = model.num_points
+    return padded_predictive(
+        model.inputs, model.beta, model.inv_gram, model.hyperparameters, pad_to
+    )
+
+
+def padded_predictive(
+    points: np.ndarray,
+    beta: np.ndarray,
+    inv_gram: np.ndarray,
+    hyperparameters: GPHyperparameters,
+    pad_to: int | None = None,
+) -> PredictiveGP:
+    """A :class:`PredictiveGP` from its points (training or inducing inputs) and weights, padded
+    to ``pad_to`` (default :func:`bucket_size` of the points) with zero inputs whose ``beta`` and
+    ``inv_gram`` entries are exactly 0. Shared by the full and the sparse GP."""
+    n = points.shape[0]
     size = bucket_size(n) if pad_to is None else int(pad_to)
     if size < n:
-        raise ValueError(f"pad_to={size} is smaller than the {n} training points")
+        raise ValueError(f"pad_to={size} is smaller than the {n} points")
     pad = size - n
-    hyper = model.hyperparameters
     return PredictiveGP(
-        inputs=jnp.asarray(np.pad(model.inputs, ((0, pad), (0, 0)))),
-        beta=jnp.asarray(np.pad(model.beta, ((0, 0), (0, pad)))),
-        inv_gram=jnp.asarray(np.pad(model.inv_gram, ((0, 0), (0, pad), (0, pad)))),
-        log_lengthscales=jnp.asarray(hyper.log_lengthscales, dtype=jnp.float64),
-        log_signal_std=jnp.asarray(hyper.log_signal_std, dtype=jnp.float64),
+        inputs=jnp.asarray(np.pad(points, ((0, pad), (0, 0)))),
+        beta=jnp.asarray(np.pad(beta, ((0, 0), (0, pad)))),
+        inv_gram=jnp.asarray(np.pad(inv_gram, ((0, 0), (0, pad), (0, pad)))),
+        log_lengthscales=jnp.asarray(hyperparameters.log_lengthscales, dtype=jnp.float64),
+        log_signal_std=jnp.asarray(hyperparameters.log_signal_std, dtype=jnp.float64),
     )
 
 

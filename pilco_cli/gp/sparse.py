@@ -38,6 +38,7 @@ from pilco_cli.gp.model import (
     PredictiveGP,
     bucket_size,
     check_data,
+    padded_predictive,
     predict_core,
 )
 
@@ -359,16 +360,6 @@ def sparse_predictive(model: SparseGPModel, pad_to: int | None = None) -> Predic
     ``pad_to=None`` pads to :func:`bucket_size` of M; pass ``pad_to=model.num_points`` for no
     padding. Padded inputs are zeros with ``beta`` and ``inv_gram`` entries exactly 0.
     """
-    size = model.num_points
-    padded = bucket_size(size) if pad_to is None else int(pad_to)
-    if padded < size:
-        raise ValueError(f"pad_to={padded} is smaller than the {size} inducing inputs")
-    pad = padded - size
-    hyper = model.hyperparameters
-    return PredictiveGP(
-        inputs=jnp.asarray(np.pad(model.inducing_inputs, ((0, pad), (0, 0)))),
-        beta=jnp.asarray(np.pad(model.beta, ((0, 0), (0, pad)))),
-        inv_gram=jnp.asarray(np.pad(model.inv_gram, ((0, 0), (0, pad), (0, pad)))),
-        log_lengthscales=jnp.asarray(hyper.log_lengthscales, dtype=jnp.float64),
-        log_signal_std=jnp.asarray(hyper.log_signal_std, dtype=jnp.float64),
+    return padded_predictive(
+        model.inducing_inputs, model.beta, model.inv_gram, model.hyperparameters, pad_to
     )

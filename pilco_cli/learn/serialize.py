@@ -88,8 +88,8 @@ def dynamics_from_group(group: dict[str, Any]) -> gp.GPModel | gp.SparseGPModel:
 def dynamics_predictive(model: gp.GPModel | gp.SparseGPModel) -> gp.PredictiveGP:
     """The padded predictive representation the propagation uses, full or sparse alike."""
     if isinstance(model, gp.SparseGPModel):
-        return gp.sparse_predictive(model, pad_to=gp.bucket_size(model.num_points))
-    return gp.predictive(model, pad_to=gp.bucket_size(model.num_points))
+        return gp.sparse_predictive(model)
+    return gp.predictive(model)
 
 
 def measurement_variance(model: gp.GPModel | gp.SparseGPModel, propagated_dim: int) -> np.ndarray:
