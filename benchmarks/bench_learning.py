@@ -22,6 +22,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 SCRATCH = HERE / "scratch"
+NOTES = HERE / "notes"  # <task>.md: remarks appended to the results table (how seeds were run)
 
 
 def train_and_evaluate(task_path: Path, seed: int) -> dict:
@@ -119,6 +120,9 @@ def write_results(task_name: str, new_rows: list[dict], report_values: str) -> l
             f"{r['train_wall_s']:.0f} | {r['gp_fit_s']:.0f} | {r['policy_search_s']:.0f} | "
             f"{r['evaluate_wall_s']:.0f} |"
         )
+    notes = NOTES / f"{task_name}.md"
+    if notes.exists():
+        lines += ["", notes.read_text().rstrip()]
     (RESULTS / f"{task_name}.md").write_text("\n".join(lines) + "\n")
     return rows
 
@@ -128,6 +132,8 @@ REPORT_VALUES = {
     "failure 1.5 %, V = 8.0 (Table 3.2)",
     "cartpole-first-order-hold": "interaction 57.8 s, learned after 17.2 s (5 trials), "
     "success 91.8 %, failure 7.6 %, V = 10.5 (Table 3.3)",
+    "pendubot-two-actuators": "interaction 192.9 s, learned after 40 s (10 trials), success "
+    "98.5 %, failure 1.5 % (Table 3.10)",
     "pendubot": "interaction 136 s, learned after 85.8 s, success 94 %, failure 5.4 % (Table 3.9)",
     "cartdouble": "interaction 98.85 s, learned after 84 s, success 99.1 %, failure 0.9 % "
     "(Table 3.11)",
@@ -140,10 +146,16 @@ def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("task", type=Path)
     parser.add_argument("--seeds", type=int, nargs="+", default=[0, 1, 2, 3, 4])
+    parser.add_argument(
+        "--rewrite", action="store_true", help="only rewrite <task>.md from <task>.json and notes"
+    )
     args = parser.parse_args()
     from pilco_cli.spec import load_task
 
     name = load_task(args.task).name
+    if args.rewrite:
+        write_results(name, [], REPORT_VALUES.get(name, "see the report"))
+        return
     previous = RESULTS / f"{name}.json"
     done = {row["seed"] for row in json.loads(previous.read_text())} if previous.exists() else set()
     for seed in args.seeds:

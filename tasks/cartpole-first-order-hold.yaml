@@ -19,7 +19,13 @@ control:
 initial_state:
   mean: [0.0, 0.0, 0.0, 0.0]                          # pendulum hanging down (Table C.1)
   covariance: {diagonal: [0.01, 0.01, 0.01, 0.01]}    # Sigma_0 = 1e-2 I (Table C.1)
-measurement_noise: [0.01, 0.01, 0.01, 0.01]           # std; not in the report: our default
+# std per state entry. The report simulates an idealised system without noise; we keep
+# a small noise (1 mm, 1 mrad) so the GPs stay well posed. 0.01 (PILCO's software default)
+# biases the GP near the upright, where the data barely move: errors in variables, the
+# noise in z_t appears in both input and target, so the model learns a mean reversion
+# that is not there (cart-pole: d(Delta theta)/d theta 0.164 vs 0.202 true) and the
+# learned balance is underdamped (benchmarks/results/cartpole-noise-0.01.md).
+measurement_noise: [0.001, 0.001, 0.001, 0.001]
 cost:
   kind: saturating
   width: 0.25      # m, 1/a = 0.25 m (section 3.7.1; Table C.1: 1/a^2 = 1/16 m^2, consistent)
@@ -38,10 +44,12 @@ random_rollouts:
   duration: 2.5    # s, Fig. 3.16(a): "policy based on 2.5 s experience"
 policy_searches: 12  # PS (Table C.1)
 model:
-  # Table C.1 lists no sparse GP (Tables C.2 and C.3 do), and section 3.8.1 calls 500 points
-  # cheap to train; the cart-pole collects at most 2.5 s + 12 x 6.3 s = 78.1 s (781 transitions),
-  # so the full GP is used throughout: the threshold is above that.
-  sparse: {inducing_points: 250, threshold: 800}
+  # Table C.1 lists no sparse GP (Tables C.2 and C.3 do). The full GP throughout makes the last
+  # searches (n = 450-575 points, value and gradient ~1 s) take the whole run to ~16 min on 2
+  # cores, over the 15-minute budget; above 400 points the model is therefore the FITC sparse GP
+  # with 300 inducing inputs (section 3.8.1; PILCO's software also uses 300 for the cart-pole),
+  # whose objective costs what a 300-point full GP costs (benchmarks/results/cartpole-full-gp.md).
+  sparse: {inducing_points: 300, threshold: 400}
 optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300

@@ -19,7 +19,13 @@ control:
 initial_state:
   mean: [0.0, 0.0, 3.141592653589793, 3.141592653589793]
   covariance: {diagonal: [0.01, 0.01, 0.01, 0.01]}  # Sigma_0 = 1e-2 I (Table 3.10, V row)
-measurement_noise: [0.01, 0.01, 0.01, 0.01]
+# std per state entry. The report simulates an idealised system without noise; we keep
+# a small noise (1 mm, 1 mrad) so the GPs stay well posed. 0.01 (PILCO's software default)
+# biases the GP near the upright, where the data barely move: errors in variables, the
+# noise in z_t appears in both input and target, so the model learns a mean reversion
+# that is not there (cart-pole: d(Delta theta)/d theta 0.164 vs 0.202 true) and the
+# learned balance is underdamped (benchmarks/results/cartpole-noise-0.01.md).
+measurement_noise: [0.001, 0.001, 0.001, 0.001]
 cost:
   kind: saturating
   width: 0.5

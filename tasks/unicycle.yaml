@@ -33,8 +33,14 @@ initial_state:
   covariance:
     diagonal: [0.0625, 0.0625, 0.0625, 0.0625, 0.0625, 0.0625,
                0.0625, 0.0625, 0.0625, 0.0625, 0.0625, 0.0625]
-measurement_noise: [0.01, 0.01, 0.01, 0.01, 0.01, 0.01,
-                    0.01, 0.01, 0.01, 0.01, 0.01, 0.01]  # std; not in the report: our default
+# std per state entry. The report simulates an idealised system without noise; we keep
+# a small noise (1 mm, 1 mrad) so the GPs stay well posed. 0.01 (PILCO's software default)
+# biases the GP near the upright, where the data barely move: errors in variables, the
+# noise in z_t appears in both input and target, so the model learns a mean reversion
+# that is not there (cart-pole: d(Delta theta)/d theta 0.164 vs 0.202 true) and the
+# learned balance is underdamped (benchmarks/results/cartpole-noise-0.01.md).
+measurement_noise: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001,
+                    0.001, 0.001, 0.001, 0.001, 0.001, 0.001]
 cost:
   # Saturating cost on the height deficit of the frame's top d (eq. 3.47), 1/a = 0.1 m
   # (Table C.4: 1/a^2 = 1/100 m^2, consistent), b = 0.

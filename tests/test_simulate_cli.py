@@ -29,7 +29,8 @@ def test_simulated_states_reintegrate_from_their_actions(task_name: str, tmp_pat
     assert rollout.states.shape == (task.steps(task.random_rollouts.duration) + 1, 4)
     assert np.all(np.abs(rollout.actions) <= task.control.u_max[0])
     noise = rollout.observed - rollout.states
-    assert 0.5 * 0.01 < noise.std() < 2 * 0.01  # measurement noise of std 0.01
+    std = task.measurement_noise[0]
+    assert 0.5 * std < noise.std() < 2 * std  # the task's measurement noise
 
     dt = rollout.dt
     state = rollout.states[0]

@@ -236,7 +236,7 @@ def test_layer_helpers() -> None:
         "max_lengthscale_ratio": 100.0,
     }
     assert task.policy.fixed_settings() == {"signal_std": 1.0, "noise_std": 0.01}
-    assert task.measurement_noise_std(layout) == (0.01,) * 4
+    assert task.measurement_noise_std(layout) == (0.001,) * 4
     with pytest.raises(ValueError):
         task.learned_state_names(STATE_LAYOUTS["pendubot"])
 
