@@ -17,6 +17,7 @@ report's step 2(b), as ``cov[v, out] = cov[v, in] cov[in, in]^{-1} cov[in, out]`
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 from typing import NamedTuple
 
@@ -261,6 +262,33 @@ def predict_trajectory(
         cost_mean=jnp.concatenate([c0_mean[None], cost_means]),
         cost_var=jnp.concatenate([c0_var[None], cost_vars]),
     )
+
+
+def split_gaussian(
+    mean: np.ndarray, cov: np.ndarray, indices: tuple[int, ...]
+) -> tuple[np.ndarray, np.ndarray]:
+    """An equal-weight Gaussian mixture with the mean and covariance of N(mean, cov).
+
+    For each entry i in ``indices``, a_i = cov[:, i] / sqrt(2 cov[i, i]); the 2^k components are
+    N(mean + sum_i s_i a_i, cov - sum_i a_i a_i^T) for all signs s in {-1, +1}^k: each component
+    is narrower along the split entries and the mixture's covariance is again cov (the signs are
+    independent with variance 1). Used to estimate V(x_0) = E_{x_0}[V] (3.25) more finely than
+    one Gaussian does when some start states in the tails of p(x_0) fail. Returns means (K, d)
+    and covariances (K, d, d); ``indices=()`` gives the single Gaussian.
+    """
+    mean = np.asarray(mean, dtype=np.float64)
+    cov = np.asarray(cov, dtype=np.float64)
+    offsets = [cov[:, i] / np.sqrt(2.0 * cov[i, i]) for i in indices]
+    if any(cov[i, i] <= 0.0 for i in indices):
+        raise ValueError("cannot split p(x_0) along an entry without variance")
+    shrunk = cov - sum((np.outer(a, a) for a in offsets), np.zeros_like(cov))
+    if np.linalg.eigvalsh(0.5 * (shrunk + shrunk.T)).min() < -1e-12 * np.abs(cov).max():
+        raise ValueError("the split entries are too strongly correlated to split independently")
+    signs = np.array(list(itertools.product([-1.0, 1.0], repeat=len(indices))))
+    shift = signs @ np.asarray(offsets).reshape(len(indices), mean.shape[0])
+    means = mean[None, :] + shift.reshape(-1, mean.shape[0])
+    covs = np.broadcast_to(shrunk, (means.shape[0], *cov.shape)).copy()
+    return means, covs
 
 
 def objective_from_prediction(prediction: Prediction, exploration: float) -> jnp.ndarray:

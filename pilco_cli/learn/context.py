@@ -87,6 +87,16 @@ class LearningContext:
         grown = math.ceil(self.task.horizon.growth * horizon - 1e-9)
         return min(max(grown, horizon + 1), self.max_horizon)
 
+    def start_components(self) -> tuple[np.ndarray, np.ndarray]:
+        """p(s_0) as the policy search sees it: one Gaussian, or the equal-weight mixture of
+        ``optimizer.start_split`` (:func:`pilco_cli.propagate.split_gaussian`); (K, d), (K, d, d).
+        """
+        from pilco_cli.propagate import split_gaussian
+
+        learned = self.task.model.learned_state
+        indices = tuple(learned.index(name) for name in self.task.optimizer.start_split)
+        return split_gaussian(self.initial_mean, self.initial_cov, indices)
+
     def initial_policy(self, rng: np.random.Generator | None = None):
         """Footnote 20 of section 3.7: linear weights ~ N(0, 0.01); RBF centres from the
         trig-augmented initial distribution, pseudo-targets ~ N(0, 0.01). Drawn from the run's

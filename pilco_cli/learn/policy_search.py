@@ -56,28 +56,44 @@ class SearchResult(NamedTuple):
 
 
 class _Objective:
-    """Flattened-parameter view of the jitted objective, counting evaluations (thread-local)."""
+    """Flattened-parameter view of the jitted objective, counting evaluations (thread-local).
+
+    With several start components (``m0`` (K, d), ``S0`` (K, d, d), see
+    :func:`pilco_cli.propagate.split_gaussian`) the objective is their mean, the components
+    evaluated concurrently on ``pool``.
+    """
 
     def __init__(
-        self, setup, horizon, exploration, config, dynamics, m0, S0, noise, template, stop
+        self, setup, horizon, exploration, config, dynamics, m0, S0, noise, template, stop, pool
     ):
         flat, self.unravel = ravel_pytree(template)
         self.stop = stop
         self.size = flat.shape[0]
-        self.args = (setup, horizon, exploration, config, dynamics, m0, S0, noise)
+        self.args = (setup, horizon, exploration, config, dynamics, noise)
+        self.components = list(zip(m0, S0, strict=True))
+        self.pool = pool
         self.evaluations = 0
+
+    def _component(self, policy, mean, cov):
+        setup, horizon, exploration, config, dynamics, noise = self.args
+        return objective_value_and_grad(
+            setup, horizon, exploration, policy, config, dynamics, mean, cov, noise
+        )
 
     def __call__(self, flat: np.ndarray) -> tuple[float, np.ndarray]:
         if self.stop.is_set():
             raise _Stopped
-        setup, horizon, exploration, config, dynamics, m0, S0, noise = self.args
         policy = self.unravel(jnp.asarray(flat))
-        value, grad = objective_value_and_grad(
-            setup, horizon, exploration, policy, config, dynamics, m0, S0, noise
-        )
+        if len(self.components) == 1:
+            results = [self._component(policy, *self.components[0])]
+        else:
+            futures = [self.pool.submit(self._component, policy, *c) for c in self.components]
+            results = [future.result() for future in futures]
         self.evaluations += 1
-        value = float(value)
-        grad_flat = np.asarray(ravel_pytree(grad)[0], dtype=np.float64)
+        value = float(np.mean([float(v) for v, _ in results]))
+        grad_flat = np.mean(
+            [np.asarray(ravel_pytree(g)[0], dtype=np.float64) for _, g in results], axis=0
+        )
         if not np.isfinite(value) or not np.all(np.isfinite(grad_flat)):
             return _NON_FINITE_PENALTY, np.zeros_like(grad_flat)
         return value, grad_flat
@@ -129,6 +145,9 @@ def search_policy(
     """Minimise V (3.25) from ``start_policy`` and from each of ``restart_policies`` (fresh
     initialisations of the same structure); the lowest objective wins.
 
+    ``initial_mean`` (d,) and ``initial_cov`` (d, d) are p(s_0); stacked (K, d) and (K, d, d)
+    they are the equal-weight components of a mixture for p(s_0) (the objective is their mean).
+
     When the objective is not finite at ``start_policy`` (the warm start does not suit the new
     model), the search starts from ``fallback_policy`` (a fresh initialisation) instead, recorded
     as ``recovered = "fresh start"``. ``on_iteration(iteration, objective)`` reports the first
@@ -137,13 +156,70 @@ def search_policy(
     began = time.perf_counter()
     m0 = jnp.asarray(initial_mean, dtype=jnp.float64)
     S0 = jnp.asarray(initial_cov, dtype=jnp.float64)
+    if m0.ndim == 1:
+        m0, S0 = m0[None], S0[None]
     noise = None if measurement_var is None else jnp.asarray(measurement_var, dtype=jnp.float64)
     lock = threading.Lock()
     stop = threading.Event()
+    component_pool = ThreadPoolExecutor(max_workers=2) if m0.shape[0] > 1 else None
+    try:
+        return _search(
+            setup,
+            horizon,
+            exploration,
+            start_policy,
+            config,
+            dynamics,
+            m0,
+            S0,
+            noise,
+            max_iterations,
+            restart_policies,
+            fallback_policy,
+            on_iteration,
+            lock,
+            stop,
+            component_pool,
+            began,
+        )
+    finally:
+        if component_pool is not None:
+            component_pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _search(
+    setup,
+    horizon,
+    exploration,
+    start_policy,
+    config,
+    dynamics,
+    m0,
+    S0,
+    noise,
+    max_iterations,
+    restart_policies,
+    fallback_policy,
+    on_iteration,
+    lock,
+    stop,
+    component_pool,
+    began,
+) -> SearchResult:
     recovered = ""
     if fallback_policy is not None:
         probe = _Objective(
-            setup, horizon, exploration, config, dynamics, m0, S0, noise, start_policy, stop
+            setup,
+            horizon,
+            exploration,
+            config,
+            dynamics,
+            m0,
+            S0,
+            noise,
+            start_policy,
+            stop,
+            component_pool,
         )
         start_value, _ = probe(np.asarray(ravel_pytree(start_policy)[0]))
         if start_value >= _NON_FINITE_PENALTY:
@@ -156,7 +232,17 @@ def search_policy(
 
     def run(index: int):
         objective = _Objective(
-            setup, horizon, exploration, config, dynamics, m0, S0, noise, start_policy, stop
+            setup,
+            horizon,
+            exploration,
+            config,
+            dynamics,
+            m0,
+            S0,
+            noise,
+            start_policy,
+            stop,
+            component_pool,
         )
         report = None
         if index == 0 and on_iteration is not None:

@@ -288,6 +288,14 @@ class OptimizerSpec(SpecModel):
         description="Extra policy searches per iteration from fresh random parameters, run "
         "until a search first predicts success at its horizon; the best result is kept.",
     )
+    start_split: tuple[Text, ...] = spec_field(
+        (),
+        description="State entries along which the policy search represents p(x_0) by a "
+        "Gaussian mixture with the same mean and covariance: two components per entry, at "
+        "mean +- sigma/sqrt(2) with that entry's variance halved (2^k for k entries), each "
+        "propagated by moment matching, objective (3.25) averaged; evaluated in two threads. "
+        "Empty: the report's single Gaussian.",
+    )
 
 
 class EvaluationSpec(SpecModel):

@@ -153,6 +153,16 @@ class Task(SpecModel):
                     f"sets a target for '{name}', which is not in model.learned_state",
                     f"add '{name}' to model.learned_state or set its target to null",
                 )
+        split = self.optimizer.start_split
+        for name in split:
+            if name not in learned:
+                raise FieldError(
+                    "optimizer.start_split",
+                    f"'{name}' is not in model.learned_state",
+                    f"use names of the learned state: {', '.join(learned)}",
+                )
+        if len(set(split)) != len(split):
+            raise FieldError("optimizer.start_split", "lists a state twice", "list each once")
         for name in self.evaluation.abort:
             if name not in layout.state_names:
                 raise FieldError(

@@ -1,0 +1,99 @@
+"""p(x_0) as a Gaussian mixture in the policy search (optimizer.start_split)."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+from problems import cartpole_setup, random_dynamics, random_rbf_policy
+
+from pilco_cli.learn.context import build_context
+from pilco_cli.learn.policy_search import search_policy
+from pilco_cli.propagate import objective_value_and_grad, split_gaussian
+from pilco_cli.spec import load_task, task_from_data
+
+M0 = np.array([0.1, 0.0, -0.2, 0.3])
+ROOT = Path(__file__).resolve().parents[1]
+
+
+@settings(max_examples=40, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    split=st.lists(st.integers(0, 3), min_size=1, max_size=3, unique=True),
+)
+def test_mixture_has_the_mean_and_covariance_of_the_gaussian(seed: int, split: list[int]) -> None:
+    rng = np.random.default_rng(seed)
+    factor = rng.normal(size=(4, 4))
+    cov = factor @ factor.T + 0.1 * np.eye(4)
+    try:
+        means, covs = split_gaussian(M0, cov, tuple(split))
+    except ValueError:
+        # Strongly correlated split entries cannot be split independently: the shrunk
+        # covariance must then really be indefinite.
+        offsets = [cov[:, i] / np.sqrt(2 * cov[i, i]) for i in split]
+        shrunk = cov - sum(np.outer(a, a) for a in offsets)
+        assert np.linalg.eigvalsh(shrunk).min() < 0
+        return
+    assert means.shape == (2 ** len(split), 4) and covs.shape == (2 ** len(split), 4, 4)
+    np.testing.assert_allclose(means.mean(axis=0), M0, atol=1e-12)
+    mixture_cov = covs.mean(axis=0) + (means - M0).T @ (means - M0) / len(means)
+    np.testing.assert_allclose(mixture_cov, cov, atol=1e-12)
+    for component in covs:
+        assert np.linalg.eigvalsh(component).min() > -1e-12
+
+
+def test_mixture_matches_monte_carlo_of_the_gaussian() -> None:
+    """Samples of the mixture and of N(m, S) agree in their first two moments."""
+    cov = np.diag([0.01, 0.04, 0.02, 0.01])
+    means, covs = split_gaussian(M0, cov, (3, 1))
+    rng = np.random.default_rng(0)
+    component = rng.integers(0, len(means), 400_000)
+    noise = rng.standard_normal((400_000, 4))
+    chol = np.linalg.cholesky(covs[0] + 1e-300 * np.eye(4))
+    samples = means[component] + noise @ chol.T
+    np.testing.assert_allclose(samples.mean(axis=0), M0, atol=4 * 0.2 / np.sqrt(4e5))
+    np.testing.assert_allclose(np.cov(samples.T), cov, atol=0.01 * cov.max())
+    # Along a split entry the components sit at +- sigma / sqrt(2) with half the variance.
+    np.testing.assert_allclose(np.unique(means[:, 3]), M0[3] + np.array([-1, 1]) * 0.1 / np.sqrt(2))
+    np.testing.assert_allclose(covs[0][3, 3], 0.005)
+
+
+def test_no_split_is_the_single_gaussian() -> None:
+    means, covs = split_gaussian(M0, 0.01 * np.eye(4), ())
+    np.testing.assert_array_equal(means, M0[None])
+    np.testing.assert_array_equal(covs, 0.01 * np.eye(4)[None])
+
+
+def test_search_with_components_minimises_their_mean_objective() -> None:
+    setup = cartpole_setup()
+    dynamics = random_dynamics(setup, 20, seed=5)
+    policy, config = random_rbf_policy(setup)
+    means, covs = split_gaussian(M0, 0.01 * np.eye(4), (3,))
+    result = search_policy(setup, 5, -0.2, policy, config, dynamics, means, covs, max_iterations=6)
+
+    def mixture_objective(candidate) -> float:
+        values = [
+            float(objective_value_and_grad(setup, 5, -0.2, candidate, config, dynamics, m, s)[0])
+            for m, s in zip(means, covs, strict=True)
+        ]
+        return float(np.mean(values))
+
+    np.testing.assert_allclose(result.initial_objective, mixture_objective(policy), rtol=1e-12)
+    np.testing.assert_allclose(result.objective, mixture_objective(result.policy), rtol=1e-10)
+    assert result.objective < result.initial_objective
+
+
+def test_context_components_follow_the_task() -> None:
+    task = load_task(ROOT / "tasks" / "cartpole.yaml")
+    data = task.model_dump(mode="json")
+    data["optimizer"]["start_split"] = ["theta"]
+    means, covs = build_context(task_from_data(data)).start_components()
+    assert means.shape == (2, 4)
+    np.testing.assert_allclose(means[:, 3], [-0.1 / np.sqrt(2), 0.1 / np.sqrt(2)])
+    np.testing.assert_allclose(covs[0].diagonal(), [0.01, 0.01, 0.01, 0.005])
+    data["optimizer"]["start_split"] = ["phi"]
+    with pytest.raises(Exception, match=r"optimizer\.start_split"):
+        task_from_data(data)
