@@ -155,7 +155,7 @@ def evaluate_run(
     search: int | None = None,
 ) -> EvaluationResult:
     """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction."""
-    from pilco_cli.propagate import predict_trajectory_jit
+    from pilco_cli.propagate import predict_mixture
     from pilco_cli.systems.integrate import simulate
 
     context = run_context(run)
@@ -193,14 +193,13 @@ def evaluate_run(
 
     model = dynamics_from_group(group["model"])
     dynamics = dynamics_predictive(model)
-    prediction = predict_trajectory_jit(
+    prediction = predict_mixture(
         context.setup,
         steps,
         policy,
         context.policy_config,
         dynamics,
-        context.initial_mean,
-        context.initial_cov,
+        *context.start_components(),
         measurement_variance(model, context.setup.propagated_dim),
     )
     cost_mean = np.asarray(prediction.cost_mean)

@@ -325,3 +325,45 @@ jit-compiled."""
 
 predict_trajectory_jit = jax.jit(predict_trajectory, static_argnums=(0, 1, 3))
 """Jit-compiled :func:`predict_trajectory` (setup, horizon, policy config static)."""
+
+
+def predict_mixture(
+    setup: PropagationSetup,
+    horizon: int,
+    policy,
+    policy_config: PolicyConfig,
+    dynamics: PredictiveGP,
+    initial_means: np.ndarray,
+    initial_covs: np.ndarray,
+    measurement_var: jnp.ndarray | None = None,
+) -> Prediction:
+    """The long-term prediction from an equal-weight mixture for p(s_0) (:func:`split_gaussian`):
+    each component propagated by moment matching, the results combined by their moments (mean
+    of the means; mean of the covariances plus the covariance of the means; likewise for the
+    costs). One component gives :func:`predict_trajectory` itself.
+    """
+    predictions = [
+        predict_trajectory_jit(
+            setup, horizon, policy, policy_config, dynamics, mean, cov, measurement_var
+        )
+        for mean, cov in zip(np.asarray(initial_means), np.asarray(initial_covs), strict=True)
+    ]
+    if len(predictions) == 1:
+        return predictions[0]
+    state_means = np.stack([np.asarray(p.state_mean) for p in predictions])
+    cost_means = np.stack([np.asarray(p.cost_mean) for p in predictions])
+    state_mean = state_means.mean(axis=0)
+    spread = state_means - state_mean
+    state_cov = np.mean([np.asarray(p.state_cov) for p in predictions], axis=0) + np.einsum(
+        "kti,ktj->tij", spread, spread
+    ) / len(predictions)
+    cost_mean = cost_means.mean(axis=0)
+    cost_var = np.mean([np.asarray(p.cost_var) for p in predictions], axis=0) + cost_means.var(
+        axis=0
+    )
+    return Prediction(
+        state_mean=jnp.asarray(state_mean),
+        state_cov=jnp.asarray(state_cov),
+        cost_mean=jnp.asarray(cost_mean),
+        cost_var=jnp.asarray(cost_var),
+    )

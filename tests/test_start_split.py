@@ -10,9 +10,16 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 from problems import cartpole_setup, random_dynamics, random_rbf_policy
 
+from pilco_cli._jax import jax, jnp
 from pilco_cli.learn.context import build_context
 from pilco_cli.learn.policy_search import search_policy
-from pilco_cli.propagate import objective_value_and_grad, split_gaussian
+from pilco_cli.propagate import (
+    _state_cost,
+    objective_value_and_grad,
+    predict_mixture,
+    predict_trajectory_jit,
+    split_gaussian,
+)
 from pilco_cli.spec import load_task, task_from_data
 
 M0 = np.array([0.1, 0.0, -0.2, 0.3])
@@ -97,3 +104,32 @@ def test_context_components_follow_the_task() -> None:
     data["optimizer"]["start_split"] = ["phi"]
     with pytest.raises(Exception, match=r"optimizer\.start_split"):
         task_from_data(data)
+
+
+def test_mixture_prediction_combines_the_components_by_their_moments() -> None:
+    setup = cartpole_setup()
+    dynamics = random_dynamics(setup, 20, seed=5)
+    policy, config = random_rbf_policy(setup)
+    cov = 0.01 * np.eye(4)
+    single = predict_mixture(setup, 4, policy, config, dynamics, M0[None], cov[None])
+    direct = predict_trajectory_jit(setup, 4, policy, config, dynamics, M0, cov)
+    np.testing.assert_array_equal(np.asarray(single.cost_mean), np.asarray(direct.cost_mean))
+    means, covs = split_gaussian(M0, cov, (3, 0))
+    mixture = predict_mixture(setup, 4, policy, config, dynamics, means, covs)
+    # At t = 0 the mixture is p(s_0) itself.
+    np.testing.assert_allclose(np.asarray(mixture.state_mean[0]), M0, atol=1e-12)
+    np.testing.assert_allclose(np.asarray(mixture.state_cov[0]), cov, atol=1e-12)
+    parts = [
+        predict_trajectory_jit(setup, 4, policy, config, dynamics, m, s)
+        for m, s in zip(means, covs, strict=True)
+    ]
+    part_means = np.stack([np.asarray(p.cost_mean) for p in parts])
+    np.testing.assert_allclose(np.asarray(mixture.cost_mean), part_means.mean(axis=0))
+    # The cost moments of the mixture at t = 0 agree with Monte Carlo samples of the mixture.
+    rng = np.random.default_rng(1)
+    which = rng.integers(0, len(means), 300_000)
+    samples = means[which] + rng.standard_normal((300_000, 4)) @ np.linalg.cholesky(covs[0]).T
+    point_cost = jax.jit(jax.vmap(lambda x: _state_cost(setup, x, jnp.zeros((4, 4)))[0]))
+    costs = np.asarray(point_cost(jnp.asarray(samples)))
+    np.testing.assert_allclose(float(mixture.cost_mean[0]), costs.mean(), rtol=0.01)
+    np.testing.assert_allclose(float(mixture.cost_var[0]), costs.var(), rtol=0.03)

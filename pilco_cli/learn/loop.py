@@ -33,7 +33,7 @@ from pilco_cli.learn.serialize import (
     policy_group,
 )
 from pilco_cli.policies import policy_actions
-from pilco_cli.propagate import predict_trajectory_jit
+from pilco_cli.propagate import predict_mixture
 from pilco_cli.store import RunDirectory
 from pilco_cli.systems.integrate import simulate
 
@@ -278,14 +278,13 @@ def _one_search(
     policy = result.policy
 
     began = time.perf_counter()
-    prediction = predict_trajectory_jit(
+    prediction = predict_mixture(
         context.setup,
         horizon,
         policy,
         context.policy_config,
         dynamics,
-        context.initial_mean,
-        context.initial_cov,
+        *context.start_components(),
         noise,
     )
     predict_seconds = time.perf_counter() - began
