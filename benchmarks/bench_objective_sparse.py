@@ -24,10 +24,10 @@ import numpy as np
 from pilco_cli import gp
 from pilco_cli.learn.context import build_context
 from pilco_cli.learn.data import training_set
+from pilco_cli.learn.loop import interact
 from pilco_cli.learn.serialize import dynamics_predictive, measurement_variance
 from pilco_cli.propagate import objective_value_and_grad
 from pilco_cli.spec import load_task
-from pilco_cli.systems import simulate
 
 TASK = Path(__file__).resolve().parents[1] / "tasks" / "cartdouble.yaml"
 RESULTS = Path(__file__).parent / "results" / "objective-sparse.md"
@@ -42,30 +42,15 @@ def random_transitions(context, n: int, rng: np.random.Generator):
     task = context.task
     steps = context.steps(task.horizon.max)
     count = -(-n // steps)
-    x0 = rng.multivariate_normal(context.system_initial_mean, context.system_initial_cov, count)
-    u_max = np.asarray(task.control.u_max)
+    u_max = context.u_max
     actions = rng.uniform(-u_max, u_max, size=(count, steps, u_max.size))
-
-    def controller(observed, t):
-        return actions[:, t]
-
-    result = simulate(
-        context.system,
-        context.params,
-        x0,
-        controller,
-        steps,
-        context.dt,
-        task.control.hold,
-        np.asarray(task.measurement_noise),
-        rng,
-    )
+    result = interact(context, lambda observed, t: actions[:, t], steps, rng, count)
     rollouts = [(np.asarray(result.observed[i]), actions[i]) for i in range(count)]
     inputs, targets = training_set(
         rollouts,
         context.learned_indices,
         context.angle_indices,
-        task.control.hold == "first_order",
+        context.first_order_hold,
     )
     return inputs[:n], targets[:n]
 

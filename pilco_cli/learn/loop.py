@@ -255,6 +255,7 @@ def _one_search(
 
     dynamics = dynamics_predictive(model)
     noise = measurement_variance(model, context.setup.propagated_dim)
+    start_means, start_covs = context.start_components()
 
     def progress(iteration: int, value: float) -> None:
         on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
@@ -268,7 +269,8 @@ def _one_search(
         policy,
         context.policy_config,
         dynamics,
-        *context.start_components(),
+        start_means,
+        start_covs,
         max_iterations=task.optimizer.policy_iterations,
         restart_policies=restart_policies,
         fallback_policy=context.initial_policy(),
@@ -284,7 +286,8 @@ def _one_search(
         policy,
         context.policy_config,
         dynamics,
-        *context.start_components(),
+        start_means,
+        start_covs,
         noise,
     )
     predict_seconds = time.perf_counter() - began

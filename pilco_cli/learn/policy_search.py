@@ -159,27 +159,33 @@ def search_policy(
     if m0.ndim == 1:
         m0, S0 = m0[None], S0[None]
     noise = None if measurement_var is None else jnp.asarray(measurement_var, dtype=jnp.float64)
-    lock = threading.Lock()
     stop = threading.Event()
     component_pool = ThreadPoolExecutor(max_workers=2) if m0.shape[0] > 1 else None
-    try:
-        return _search(
+
+    def new_objective(template: Any) -> _Objective:
+        return _Objective(
             setup,
             horizon,
             exploration,
-            start_policy,
             config,
             dynamics,
             m0,
             S0,
             noise,
-            max_iterations,
-            restart_policies,
-            fallback_policy,
-            on_iteration,
-            lock,
+            template,
             stop,
             component_pool,
+        )
+
+    try:
+        return _search(
+            new_objective,
+            stop,
+            start_policy,
+            restart_policies,
+            fallback_policy,
+            max_iterations,
+            on_iteration,
             began,
         )
     finally:
@@ -188,39 +194,20 @@ def search_policy(
 
 
 def _search(
-    setup,
-    horizon,
-    exploration,
-    start_policy,
-    config,
-    dynamics,
-    m0,
-    S0,
-    noise,
-    max_iterations,
-    restart_policies,
-    fallback_policy,
-    on_iteration,
-    lock,
-    stop,
-    component_pool,
-    began,
+    new_objective: Callable[[Any], _Objective],
+    stop: threading.Event,
+    start_policy: Any,
+    restart_policies: tuple,
+    fallback_policy: Any,
+    max_iterations: int,
+    on_iteration: Callable[[int, float], None] | None,
+    began: float,
 ) -> SearchResult:
+    """The body of :func:`search_policy`, with its objective factory and stop event."""
+    lock = threading.Lock()
     recovered = ""
     if fallback_policy is not None:
-        probe = _Objective(
-            setup,
-            horizon,
-            exploration,
-            config,
-            dynamics,
-            m0,
-            S0,
-            noise,
-            start_policy,
-            stop,
-            component_pool,
-        )
+        probe = new_objective(start_policy)
         start_value, _ = probe(np.asarray(ravel_pytree(start_policy)[0]))
         if start_value >= _NON_FINITE_PENALTY:
             start_policy, recovered = fallback_policy, "fresh start"
@@ -231,19 +218,7 @@ def _search(
     ]
 
     def run(index: int):
-        objective = _Objective(
-            setup,
-            horizon,
-            exploration,
-            config,
-            dynamics,
-            m0,
-            S0,
-            noise,
-            start_policy,
-            stop,
-            component_pool,
-        )
+        objective = new_objective(start_policy)
         report = None
         if index == 0 and on_iteration is not None:
 
