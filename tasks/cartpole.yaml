@@ -44,14 +44,17 @@ policy_searches: 12  # PS (Table C.1)
 model:
   # Table C.1 lists no sparse GP (Tables C.2 and C.3 do). The full GP throughout takes the run
   # to ~17 min on 2 cores (the last searches at n = 450-575 points cost ~1 s per value and
-  # gradient; benchmarks/results/cartpole-full-gp.md), over the 15-minute budget. Above 300
-  # points the model is therefore the FITC sparse GP with 300 inducing inputs (section 3.8.1),
-  # as in PILCO's software for the cart-pole; its objective costs what a 300-point full GP costs.
-  sparse: {inducing_points: 300, threshold: 300}
+  # gradient; benchmarks/results/cartpole-full-gp.md), over the 15-minute budget. Above 400
+  # points the model is therefore the FITC sparse GP with 300 inducing inputs (section 3.8.1;
+  # PILCO's software uses 300 for the cart-pole), whose objective costs what a 300-point full
+  # GP costs. (From 300 points instead, the run got slower: each sparse fit costs ~30 s.)
+  sparse: {inducing_points: 300, threshold: 400}
 optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
-  policy_iterations: 150
+  # 120 L-BFGS-B iterations per search: with the split start below, 150 took a run to 886-1000 s
+  # (over the 15-minute budget); past iteration 100 the late searches improve V by < 1 %.
+  policy_iterations: 120
   policy_restarts: 1  # a second search from a perturbed start, in a second thread
   # p(x0) as two Gaussians along theta in the policy search (same mean and covariance): a
   # single moment-matched Gaussian does not see the ~6 % of start states in the tails of

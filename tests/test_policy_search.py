@@ -59,3 +59,36 @@ def test_a_non_finite_start_falls_back_to_a_fresh_initialisation() -> None:
 
     without_fallback = _search(broken)  # no fresh initialisation: keep the start, never crash
     assert "kept start" in without_fallback.recovered
+
+
+class _NoisyGradientObjective:
+    """A bumpy quadratic whose reported gradient carries noise, so that L-BFGS-B's line searches
+    need several evaluations per iteration; counts evaluations."""
+
+    def __init__(self) -> None:
+        self.evaluations = 0
+        self.rng = np.random.default_rng(0)
+
+    def __call__(self, flat: np.ndarray) -> tuple[float, np.ndarray]:
+        self.evaluations += 1
+        value = float(flat @ flat + 0.1 * np.sum(np.cos(20.0 * flat)))
+        gradient = 2.0 * flat - 2.0 * np.sin(20.0 * flat)
+        return value, gradient + 3.0 * self.rng.normal(size=flat.shape)
+
+
+def test_a_search_whose_line_searches_keep_backtracking_stops_at_its_evaluation_budget() -> None:
+    import scipy.optimize
+
+    from pilco_cli.learn.policy_search import EVALUATIONS_PER_ITERATION, _single_search
+
+    iterations, start = 10, np.full(5, 3.0)
+    budget = EVALUATIONS_PER_ITERATION * iterations
+    unbounded = _NoisyGradientObjective()
+    scipy.optimize.minimize(
+        unbounded, start, jac=True, method="L-BFGS-B", options={"maxiter": iterations}
+    )
+    assert unbounded.evaluations > budget + 10  # the case the budget is for
+    objective = _NoisyGradientObjective()
+    _single_search(objective, start, iterations, None)
+    # + 1: the start value; the budget is checked between line searches
+    assert objective.evaluations <= budget + 1 + 5

@@ -33,6 +33,7 @@ from pilco_cli.policies import PolicyConfig
 from pilco_cli.propagate import PropagationSetup, objective_value_and_grad
 
 _NON_FINITE_PENALTY = 1e10
+EVALUATIONS_PER_ITERATION = 2  # the evaluation budget of one search, per allowed iteration
 
 
 class _Stopped(Exception):
@@ -121,7 +122,14 @@ def _single_search(objective: _Objective, start: np.ndarray, max_iterations: int
         jac=True,
         method="L-BFGS-B",
         callback=callback,
-        options={"maxiter": max_iterations, "maxcor": 20},
+        # A search normally needs 1.1-1.3 evaluations per iteration; a line search that keeps
+        # backtracking (seen once in 60 cart-pole searches: 407 evaluations for 150 iterations)
+        # is cut off at twice the iterations, deterministically.
+        options={
+            "maxiter": max_iterations,
+            "maxfun": EVALUATIONS_PER_ITERATION * max_iterations,
+            "maxcor": 20,
+        },
     )
     return result, start_value, np.asarray(trace, dtype=np.float64)
 
