@@ -281,7 +281,9 @@ class OptimizerSpec(SpecModel):
         300, description="Maximum iterations of each GP hyper-parameter fit."
     )
     policy_iterations: PositiveInteger = spec_field(
-        150, description="Maximum iterations of each policy search (Algorithm 2 line 6)."
+        150,
+        description="Maximum L-BFGS-B iterations of each policy search (Algorithm 2 line 6); "
+        "a search also stops after twice as many objective evaluations.",
     )
     policy_restarts: NonNegativeInteger = spec_field(
         0,
