@@ -156,9 +156,10 @@ def plot_learning_progress(searches: list[dict[str, Any]], dt: float, path: Path
         ax.set_xlabel("time (s)", fontsize=8)
         ax.set_ylabel("immediate cost", fontsize=8)
         ax.tick_params(labelsize=7)
-    axes.ravel()[0].legend(loc="lower left", fontsize=7, frameon=False)
+    handles, labels = axes.ravel()[0].get_legend_handles_labels()
     fig.suptitle("Predicted cost and cost of the next trial, per policy search")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0, 0, 1, 0.96))
+    fig.legend(handles, labels, loc="upper right", fontsize=8, frameon=False, ncol=2)
     fig.savefig(path, dpi=110)
     plt.close(fig)
 

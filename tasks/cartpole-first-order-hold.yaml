@@ -43,18 +43,27 @@ random_rollouts:
   count: 1         # "a single random initial trajectory" (section 3.7.1, Fig. 3.16(a))
   duration: 2.5    # s, Fig. 3.16(a): "policy based on 2.5 s experience"
 policy_searches: 12  # PS (Table C.1)
+# model and optimizer: as tasks/cartpole.yaml (the same parameter setup, section 3.7.1).
 model:
-  # Table C.1 lists no sparse GP (Tables C.2 and C.3 do). The full GP throughout makes the last
-  # searches (n = 450-575 points, value and gradient ~1 s) take the whole run to ~16 min on 2
-  # cores, over the 15-minute budget; above 400 points the model is therefore the FITC sparse GP
-  # with 300 inducing inputs (section 3.8.1; PILCO's software also uses 300 for the cart-pole),
-  # whose objective costs what a 300-point full GP costs (benchmarks/results/cartpole-full-gp.md).
+  # Table C.1 lists no sparse GP (Tables C.2 and C.3 do). The full GP throughout takes the run
+  # to ~17 min on 2 cores (the last searches at n = 450-575 points cost ~1 s per value and
+  # gradient; benchmarks/results/cartpole-full-gp.md), over the 15-minute budget. Above 400
+  # points the model is therefore the FITC sparse GP with 300 inducing inputs (section 3.8.1;
+  # PILCO's software uses 300 for the cart-pole), whose objective costs what a 300-point full
+  # GP costs. (From 300 points instead, the run got slower: each sparse fit costs ~30 s.)
   sparse: {inducing_points: 300, threshold: 400}
 optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
-  policy_iterations: 150
+  # 120 L-BFGS-B iterations per search: with the split start below, 150 took a run to 886-1000 s
+  # (over the 15-minute budget); past iteration 100 the late searches improve V by < 1 %.
+  policy_iterations: 120
   policy_restarts: 1  # a second search from a perturbed start, in a second thread
+  # p(x0) as two Gaussians along theta in the policy search (same mean and covariance): a
+  # single moment-matched Gaussian does not see the ~6 % of start states in the tails of
+  # p(x0) that the fastest swing-ups drop (91-94 % success on 2 of 5 seeds without the split;
+  # benchmarks/results/cartpole-single-start.md and cartpole-split-theta.md).
+  start_split: [theta]
 evaluation:
   rollouts: 1000   # Algorithm 3
   duration: 6.3    # s; not stated: our choice, T_max, the span of Fig. 3.15
