@@ -55,7 +55,9 @@ optimizer:
   # 120 L-BFGS-B iterations per search: with the split start below, 150 took a run to 886-1000 s
   # (over the 15-minute budget); past iteration 100 the late searches improve V by < 1 %.
   policy_iterations: 120
-  policy_restarts: 1  # a second search from a perturbed start, in a second thread
+  # A second search from a fresh initialisation, in a second thread, until the first predicted
+  # success.
+  policy_restarts: 1
   # p(x0) as two Gaussians along theta in the policy search (same mean and covariance): a
   # single moment-matched Gaussian does not see the ~6 % of start states in the tails of
   # p(x0) that the fastest swing-ups drop (91-94 % success on 2 of 5 seeds without the split;

@@ -50,7 +50,11 @@ optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
   policy_iterations: 150
-  policy_restarts: 0
+  # A second search from a fresh initialisation, in a second thread, until the first predicted
+  # success. Without it seed 0 of tasks/pendubot.yaml stayed for 25 searches in the local
+  # optimum that swings the inner link up and lets the outer one spin (predicted A_T 0.874 at
+  # every search, the prediction losing the outer angle after ~1.5 s).
+  policy_restarts: 1
 evaluation:
   rollouts: 1000
   duration: 10.05  # s; not stated: our choice, T_max, the span of Fig. 3.25(b)
