@@ -34,7 +34,8 @@ def train_and_evaluate(task_path: Path, seed: int) -> dict:
 
     task = load_task(task_path)
     run_path = SCRATCH / f"{task.name}-seed{seed}"
-    if (run_path / "run.h5").exists():
+    resumed = (run_path / "run.h5").exists()
+    if resumed:
         run = RunDirectory.open(run_path, write=True)
     else:
         shutil.rmtree(run_path, ignore_errors=True)
@@ -73,8 +74,10 @@ def train_and_evaluate(task_path: Path, seed: int) -> dict:
     return {
         "seed": seed,
         **result.summary,
-        # A resumed run measures only its remainder; the stages are summed from the run.
-        "train_wall_s": train_seconds,
+        # A resumed run's own clock measures only its remainder: its wall time is then the sum
+        # of the stages stored in the run (the rollouts' few seconds are not among them).
+        "train_wall_s": sum(stages.values()) if resumed else train_seconds,
+        "resumed": resumed,
         "evaluate_wall_s": evaluate_seconds,
         **stages,
     }

@@ -70,7 +70,10 @@ model:
 optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
-  policy_iterations: 150
+  # The linear policy has 22 parameters: with 150 iterations the first three searches of seed 0
+  # were within 1 % of their final objective after 80 (4.87 / 1.166 / 1.249 vs 4.82 / 1.159 /
+  # 1.246), and one evaluation costs ~20x the cart-pole's (17 GP inputs, 10 targets).
+  policy_iterations: 80
   policy_restarts: 0
 evaluation:
   rollouts: 1000   # "1,000 independent runs of 30 s length" from N(0, 0.25^2 I)
