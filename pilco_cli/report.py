@@ -60,11 +60,14 @@ def plot_distance_histogram(distance, bins, dt: float, path: Path, until: float 
         times, shares = times[keep], shares[:, keep]
     fig, ax = plt.subplots(figsize=(9, 4.5))
     bottom = np.zeros_like(times)
+    # Gaps between the bars of single time steps, as in the report's figure, alias into stripes
+    # once there are more bars than about a hundred: then the bars touch.
+    width = 0.8 * dt if len(times) <= 100 else dt
     for k, label in enumerate(_bin_labels(bins)):
         ax.bar(
             times,
             100 * shares[k],
-            width=0.8 * dt,
+            width=width,
             bottom=100 * bottom,
             label=label,
             color=_BIN_COLOURS[k % len(_BIN_COLOURS)],
