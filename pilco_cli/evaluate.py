@@ -13,7 +13,8 @@ Definitions used for the table rows (Tables 3.2-3.12):
   total including the tested policy's own trial is reported as ``total_interaction_s``;
 - success / failure: the tip distance d(x_T) at the end of a test rollout is at most the success
   distance / larger than the failure distance; an aborted rollout (e.g. a fallen unicycle) is a
-  failure and not a success;
+  failure and not a success; a task without a success distance whose rollouts can be aborted
+  counts every rollout that was not as a success (the unicycle, Table 3.12);
 - V_empirical: the mean over the test rollouts of sum_t c(x_t), t = 0..T, with full cost 1 per
   step after an abort (saturating cost); V_predicted: sum_t E[c(x_t)] of the prediction;
 - learned after (the report's notion, Fig. 3.16: "the error bars at the end of the trajectories
@@ -147,6 +148,32 @@ def learning_statistics(context: LearningContext, run: RunDirectory, search: int
     }
 
 
+def success_and_failure(
+    aborted: np.ndarray,
+    final_distance: np.ndarray,
+    success_distance: float | None,
+    failure_distance: float | None,
+    aborts: bool,
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """Per test rollout: success and failure (module docstring).
+
+    With a success distance, success is "not aborted and d(x_T) <= success distance"; without
+    one, a task whose rollouts can be aborted counts the rollouts that were not as successes
+    (Table 3.12: the unicycle "stabilised for 30 s" against "fall-over"), and any other task has
+    no success rate (None). Failure is "aborted or d(x_T) > failure distance".
+    """
+    aborted = np.asarray(aborted, dtype=bool)
+    final_distance = np.asarray(final_distance, dtype=float)
+    if success_distance:
+        success = (~aborted) & (final_distance <= success_distance)
+    elif aborts:
+        success = ~aborted
+    else:
+        success = None
+    failure = aborted | (final_distance > failure_distance) if failure_distance else aborted
+    return success, failure
+
+
 def evaluate_run(
     run: RunDirectory,
     *,
@@ -208,8 +235,9 @@ def evaluate_run(
     aborted = np.asarray(result.aborted, dtype=bool)
     final = distance[np.arange(count), np.asarray(result.length)]
     ev = task.evaluation
-    success = (~aborted) & (final <= ev.success_distance) if ev.success_distance else None
-    failure = aborted | (final > ev.failure_distance) if ev.failure_distance else aborted
+    success, failure = success_and_failure(
+        aborted, final, ev.success_distance, ev.failure_distance, bool(ev.abort)
+    )
     summary = {
         "rollouts": count,
         "search": int(name),

@@ -216,3 +216,20 @@ def test_above_the_threshold_the_dynamics_model_is_sparse(tmp_path: Path, capsys
     capsys.readouterr()  # the training display
     assert main(["evaluate", str(tmp_path / "run"), "--json", "--rollouts", "10"]) == 0
     assert json.loads(capsys.readouterr().out)["rollouts"] == 10
+
+
+def test_success_and_failure_of_test_rollouts() -> None:
+    from pilco_cli.evaluate import success_and_failure
+
+    aborted = np.array([False, False, False, True])
+    final = np.array([0.01, 0.08, 0.9, 0.01])
+    success, failure = success_and_failure(aborted, final, 0.06, 0.6, aborts=True)
+    assert success.tolist() == [True, False, False, False]  # an aborted rollout never succeeds
+    assert failure.tolist() == [False, False, True, True]
+    # The unicycle (Table 3.12): no success distance, rollouts end early when it falls over.
+    success, failure = success_and_failure(aborted, final, None, None, aborts=True)
+    assert success.tolist() == [True, True, True, False]
+    assert failure.tolist() == [False, False, False, True]
+    # Neither a success distance nor aborts: no success rate to report.
+    success, _ = success_and_failure(aborted, final, None, 0.6, aborts=False)
+    assert success is None
