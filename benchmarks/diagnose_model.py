@@ -34,8 +34,8 @@ def main() -> None:
     args = parser.parse_args()
 
     from pilco_cli import gp
-    from pilco_cli.evaluate import run_context
-    from pilco_cli.learn.loop import make_controller, rollout_cost
+    from pilco_cli.evaluate import incurred_distance_and_cost, run_context
+    from pilco_cli.learn.loop import interact, make_controller
     from pilco_cli.learn.serialize import (
         dynamics_from_group,
         dynamics_predictive,
@@ -43,9 +43,7 @@ def main() -> None:
         measurement_variance,
         policy_from_group,
     )
-    from pilco_cli.propagate import predict_mixture
     from pilco_cli.store import RunDirectory
-    from pilco_cli.systems.integrate import simulate
 
     np.set_printoptions(precision=3, suppress=True, linewidth=160)
     run = RunDirectory.open(args.run_dir)
@@ -66,20 +64,13 @@ def main() -> None:
         )
         print(f"FITC {size}: fitted in {time.perf_counter() - began:.0f} s")
     steps = [t for t in (horizon // 4, horizon // 3, horizon // 2, 2 * horizon // 3) if t > 0]
-    start_means, start_covs = context.start_components()
     print(f"search {args.search}: n = {len(inputs)}, T = {horizon}; state std at steps {steps}")
     for name, model in models.items():
-        dynamics = dynamics_predictive(model)
-        noise = measurement_variance(model, context.setup.propagated_dim)
-        prediction = predict_mixture(
-            context.setup,
+        prediction = context.predict(
             horizon,
             policy,
-            context.policy_config,
-            dynamics,
-            start_means,
-            start_covs,
-            noise,
+            dynamics_predictive(model),
+            measurement_variance(model, context.setup.propagated_dim),
         )
         cost = np.asarray(prediction.cost_mean)
         std = np.sqrt(np.diagonal(np.asarray(prediction.state_cov), axis1=1, axis2=2))
@@ -87,27 +78,15 @@ def main() -> None:
         for t in steps:
             print(f"    std at step {t}: {std[t][: context.setup.state_dim]}")
     rng = np.random.default_rng(0)
-    result = simulate(
-        context.system,
-        context.params,
-        rng.multivariate_normal(
-            context.system_initial_mean, context.system_initial_cov, args.rollouts
-        ),
-        make_controller(context, policy),
-        horizon,
-        context.dt,
-        context.task.control.hold,
-        np.asarray(context.task.measurement_noise, dtype=np.float64),
-        rng,
-    )
-    learned = result.states[:, :, list(context.learned_indices)]
-    costs = np.array([rollout_cost(context, states) for states in result.states])
+    result = interact(context, make_controller(context, policy), horizon, rng, args.rollouts)
+    learned = result.states[:, :, list(context.learned_indices)]  # NaN after an abort
+    _, costs = incurred_distance_and_cost(context, result)
     print(
         f"simulator ({args.rollouts} rollouts): V = {costs.sum(1).mean():.2f}, "
         f"cost {costs.mean(0)[:: args.every]}"
     )
     for t in steps:
-        print(f"    std at step {t}: {learned[:, t].std(0)}")
+        print(f"    std at step {t}: {np.nanstd(learned[:, t], axis=0)}")
 
 
 if __name__ == "__main__":

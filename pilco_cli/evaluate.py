@@ -36,7 +36,7 @@ import numpy as np
 
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.learn.context import LearningContext, Stream, build_context, stream_rng
-from pilco_cli.learn.loop import abort_condition, make_controller, rollout_cost
+from pilco_cli.learn.loop import interact, make_controller, rollout_cost
 from pilco_cli.learn.serialize import (
     dynamics_from_group,
     dynamics_predictive,
@@ -148,6 +148,23 @@ def learning_statistics(context: LearningContext, run: RunDirectory, search: int
     }
 
 
+def incurred_distance_and_cost(context: LearningContext, result) -> tuple[np.ndarray, np.ndarray]:
+    """Tip distance (R, T+1) and immediate cost (R, T+1) of simulated rollouts (a
+    :func:`pilco_cli.systems.integrate.simulate` result): after an abort the distance is NaN and
+    the cost is 1, the saturating cost's maximum (module docstring)."""
+    states = np.asarray(result.states)
+    count, length = states.shape[:2]
+    valid = np.arange(length)[None, :] <= np.asarray(result.length)[:, None]
+    distance = np.full((count, length), np.nan)
+    cost = np.ones((count, length))
+    flat_states = np.where(valid[..., None], states, 0.0).reshape(-1, states.shape[-1])
+    distance_all = context.system.tip_distance(flat_states, context.params).reshape(count, -1)
+    cost_all = rollout_cost(context, flat_states).reshape(count, -1)
+    distance[valid] = distance_all[valid]
+    cost[valid] = cost_all[valid]
+    return distance, cost
+
+
 def success_and_failure(
     aborted: np.ndarray,
     final_distance: np.ndarray,
@@ -182,9 +199,6 @@ def evaluate_run(
     search: int | None = None,
 ) -> EvaluationResult:
     """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction."""
-    from pilco_cli.propagate import predict_mixture
-    from pilco_cli.systems.integrate import simulate
-
     context = run_context(run)
     task = context.task
     name = _search_name(run, search)
@@ -195,38 +209,15 @@ def evaluate_run(
         raise PilcoUserError(f"--rollouts {count} is not positive", fix="pass at least 1")
     steps = context.steps(task.evaluation.duration)
     rng = stream_rng(context.seed if seed is None else seed, Stream.EVALUATION)
-    x0 = rng.multivariate_normal(context.system_initial_mean, context.system_initial_cov, count)
-    result = simulate(
-        context.system,
-        context.params,
-        x0,
-        make_controller(context, policy),
-        steps,
-        context.dt,
-        task.control.hold,
-        np.asarray(task.measurement_noise, dtype=np.float64),
-        rng,
-        abort=abort_condition(context),
-    )
+    result = interact(context, make_controller(context, policy), steps, rng, count)
     states = np.asarray(result.states)
-    valid = np.arange(steps + 1)[None, :] <= np.asarray(result.length)[:, None]
-    distance = np.full((count, steps + 1), np.nan)
-    cost = np.ones((count, steps + 1))
-    flat_states = np.where(valid[..., None], states, 0.0).reshape(-1, states.shape[-1])
-    distance_all = context.system.tip_distance(flat_states, context.params).reshape(count, -1)
-    cost_all = rollout_cost(context, flat_states).reshape(count, -1)
-    distance[valid] = distance_all[valid]
-    cost[valid] = cost_all[valid]
+    distance, cost = incurred_distance_and_cost(context, result)
 
     model = dynamics_from_group(group["model"])
-    dynamics = dynamics_predictive(model)
-    prediction = predict_mixture(
-        context.setup,
+    prediction = context.predict(
         steps,
         policy,
-        context.policy_config,
-        dynamics,
-        *context.start_components(),
+        dynamics_predictive(model),
         measurement_variance(model, context.setup.propagated_dim),
     )
     cost_mean = np.asarray(prediction.cost_mean)

@@ -97,6 +97,22 @@ class LearningContext:
         indices = tuple(learned.index(name) for name in self.task.optimizer.start_split)
         return split_gaussian(self.initial_mean, self.initial_cov, indices)
 
+    def predict(self, horizon: int, policy, dynamics, measurement_var: np.ndarray):
+        """The long-term prediction of ``policy`` under ``dynamics`` (a PredictiveGP) from p(s_0)
+        as the policy search sees it (:meth:`start_components`), over ``horizon`` steps
+        (:func:`pilco_cli.propagate.predict_mixture`)."""
+        from pilco_cli.propagate import predict_mixture
+
+        return predict_mixture(
+            self.setup,
+            horizon,
+            policy,
+            self.policy_config,
+            dynamics,
+            *self.start_components(),
+            measurement_var,
+        )
+
     def initial_policy(self, rng: np.random.Generator | None = None):
         """Footnote 20 of section 3.7: linear weights ~ N(0, 0.01); RBF centres from the
         trig-augmented initial distribution, pseudo-targets ~ N(0, 0.01). Drawn from the run's

@@ -33,7 +33,6 @@ from pilco_cli.learn.serialize import (
     policy_group,
 )
 from pilco_cli.policies import policy_actions
-from pilco_cli.propagate import predict_mixture
 from pilco_cli.store import RunDirectory
 from pilco_cli.systems.integrate import simulate
 
@@ -280,16 +279,7 @@ def _one_search(
     policy = result.policy
 
     began = time.perf_counter()
-    prediction = predict_mixture(
-        context.setup,
-        horizon,
-        policy,
-        context.policy_config,
-        dynamics,
-        start_means,
-        start_covs,
-        noise,
-    )
+    prediction = context.predict(horizon, policy, dynamics, noise)
     predict_seconds = time.perf_counter() - began
     cost_mean = np.asarray(prediction.cost_mean)
     final_cost = float(cost_mean[-1])
