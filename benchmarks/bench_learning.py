@@ -83,7 +83,7 @@ def train_and_evaluate(task_path: Path, seed: int) -> dict:
     }
 
 
-def write_results(task_name: str, new_rows: list[dict], report_values: str) -> list[dict]:
+def write_results(task_name: str, new_rows: list[dict], report_text: str) -> list[dict]:
     """Merge ``new_rows`` into the results file by seed (several benchmark processes may share
     it, one per seed) and rewrite the markdown table; returns all rows."""
     RESULTS.mkdir(parents=True, exist_ok=True)
@@ -100,7 +100,7 @@ def write_results(task_name: str, new_rows: list[dict], report_values: str) -> l
         "",
         f"{len(rows)} seed(s), each trained with Algorithm 2 and evaluated on its task's test "
         f"rollouts. Machine: {os.cpu_count()} cores ({platform.machine()}), load average "
-        f"{load:.2f} when written. The report's values: {report_values}.",
+        f"{load:.2f} when written. The report's values: {report_text}.",
         "",
         "Interaction: the experience the final policy was learned from (the report's accounting), "
         "and in brackets the total with the final policy's own trial.",
@@ -145,6 +145,12 @@ REPORT_VALUES = {
 }
 
 
+def report_values(task_name: str) -> str:
+    """The report's values for a task or for a variant named after it (``unicycle-full-state``)."""
+    matches = [key for key in REPORT_VALUES if task_name == key or task_name.startswith(key + "-")]
+    return REPORT_VALUES[max(matches, key=len)] if matches else "see the report"
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("task", type=Path)
@@ -157,7 +163,7 @@ def main() -> None:
 
     name = load_task(args.task).name
     if args.rewrite:
-        write_results(name, [], REPORT_VALUES.get(name, "see the report"))
+        write_results(name, [], report_values(name))
         return
     previous = RESULTS / f"{name}.json"
     done = {row["seed"] for row in json.loads(previous.read_text())} if previous.exists() else set()
@@ -166,7 +172,7 @@ def main() -> None:
             continue
         print(f"{name}: seed {seed}", flush=True)
         row = train_and_evaluate(args.task, seed)
-        write_results(name, [row], REPORT_VALUES.get(name, "see the report"))
+        write_results(name, [row], report_values(name))
         print(json.dumps(row), flush=True)
 
 

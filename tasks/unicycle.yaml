@@ -2,7 +2,8 @@
 # Report: section 3.7.4, Table C.4 (parameters), Table 3.12 (results: 93.2 % success, 6.8 %
 # falls); equations, constants and task details in shared/notes/unicycle.md.
 # Simulator state (12-D) [dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, x, y, theta, phi, psi_w, psi_f,
-# psi_t]; the report's learned 10-D state drops the contact point x, y (model.learned_state).
+# psi_t]; the report's learned 10-D state drops the contact point x, y; ours also drops phi,
+# psi_w and psi_t (model.learned_state, below).
 name: unicycle
 seed: 0
 system:
@@ -27,8 +28,8 @@ control:
   u_max: [10.0, 50.0]  # N m, turntable u_t in [-10, 10], wheel u_w in [-50, 50] (Table C.4)
 initial_state:
   # mu_0 = 0, Sigma_0 = 0.25^2 I (Table C.4, section 3.7.4). The report's distribution is over
-  # its 10-D state; x and y enter neither the dynamics nor the cost nor the learned state, so
-  # their variance (also 0.25^2 here) only shifts where the unicycle starts.
+  # its 10-D state; x, y, phi, psi_w and psi_t enter neither the dynamics nor the cost nor our
+  # learned state, so their variance only shifts where the unicycle starts and where it heads.
   mean: [0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0, 0.0]
   covariance:
     diagonal: [0.0625, 0.0625, 0.0625, 0.0625, 0.0625, 0.0625,
@@ -63,7 +64,15 @@ random_rollouts:
   duration: 1.0
 policy_searches: 11  # PS (Table C.4)
 model:
-  learned_state: [dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, theta, phi, psi_w, psi_f, psi_t]
+  # Departure from section 3.7.4: the report's learned state is 10-D (all five angles, as sines
+  # and cosines); we leave out the heading phi, the wheel angle psi_w and the turntable angle
+  # psi_t, as the report leaves out the contact point: no equation of motion depends on them
+  # (shared/notes/unicycle.md: only their rates enter), nor does the cost (theta, psi_f), so the
+  # 7-D state is Markov and a policy gains nothing from them. With them, the linear policy's
+  # torque depended on sin/cos of angles that grow without bound while the unicycle rolls and
+  # turns, and 2 of 3 seeds fell 15-30 s into the test rollouts
+  # (benchmarks/results/unicycle-full-state.md, benchmarks/tasks/unicycle-full-state.yaml).
+  learned_state: [dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, theta, psi_f]
   # Not given: 32.85 s of experience (Table 3.12) is 657 points, so the section 3.8.1 rule
   # (sparse above 250) applies; 250 inducing points is our choice.
   sparse: {inducing_points: 250, threshold: 250}
