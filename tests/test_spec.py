@@ -108,8 +108,32 @@ def test_table_values_of_the_variants_and_the_unicycle() -> None:
     unicycle = load_task(ROOT / "tasks" / "unicycle.yaml")
     layout = unicycle.state_layout
     assert unicycle.random_rollouts.count == 15
-    assert unicycle.learned_state_names(layout) == tuple(
+    # The report's 10-D state without x, y (section 3.7.4); ours also leaves out the angles no
+    # equation depends on (tasks/unicycle.yaml), the full-state variant keeps them.
+    invariant = ("x", "y", "phi", "psi_w", "psi_t")
+    learned = unicycle.learned_state_names(layout)
+    assert learned == tuple(name for name in layout.state_names if name not in invariant)
+    full = load_task(ROOT / "benchmarks" / "tasks" / "unicycle-full-state.yaml")
+    assert full.learned_state_names(layout) == tuple(
         name for name in layout.state_names if name not in ("x", "y")
+    )
+    # The learned state is Markov: shifting the left-out entries changes no learned derivative.
+    from pilco_cli.systems import get_system
+
+    system = get_system("unicycle")
+    params = unicycle.system_params(system.params_type)
+    rng = np.random.default_rng(0)
+    states = rng.normal(0.0, 0.5, size=(20, layout.state_dim))
+    actions = rng.uniform(-1.0, 1.0, size=(20, 2)) * np.asarray(unicycle.control.u_max)
+    shifted = states.copy()
+    for name in invariant:
+        shifted[:, layout.index(name)] += rng.uniform(-10.0, 10.0, size=20)
+    keep = [layout.index(name) for name in learned]
+    np.testing.assert_allclose(
+        system.dxdt(shifted, actions, params)[:, keep],
+        system.dxdt(states, actions, params)[:, keep],
+        rtol=1e-12,
+        atol=1e-12,
     )
     assert unicycle.evaluation.abort_limits(layout) == (
         (layout.index("theta"), PI / 3),
