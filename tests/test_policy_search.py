@@ -92,3 +92,23 @@ def test_a_search_whose_line_searches_keep_backtracking_stops_at_its_evaluation_
     _single_search(objective, start, iterations, None)
     # + 1: the start value; the budget is checked between line searches
     assert objective.evaluations <= budget + 1 + 5
+
+
+class _FlatQuadratic:
+    """1e-8 ||x - 1||^2: a minimum whose gradient is far below SciPy's default tolerance."""
+
+    def __call__(self, flat: np.ndarray) -> tuple[float, np.ndarray]:
+        return 1e-8 * float(np.sum((flat - 1.0) ** 2)), 2e-8 * (flat - 1.0)
+
+
+def test_a_search_on_a_nearly_flat_objective_still_descends() -> None:
+    import scipy.optimize
+
+    from pilco_cli.learn.policy_search import _single_search
+
+    start = np.zeros(4)
+    default = scipy.optimize.minimize(_FlatQuadratic(), start, jac=True, method="L-BFGS-B")
+    assert default.nit == 0  # the case: SciPy's gradient tolerance stops it at the start
+    result, start_value, _ = _single_search(_FlatQuadratic(), start, 50, None)
+    assert start_value == pytest.approx(4e-8)
+    np.testing.assert_allclose(result.x, 1.0, atol=1e-6)
