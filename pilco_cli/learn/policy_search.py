@@ -125,15 +125,15 @@ def _single_search(objective: _Objective, start: np.ndarray, max_iterations: int
         # A search normally needs 1.1-1.3 evaluations per iteration; a line search that keeps
         # backtracking (seen once in 60 cart-pole searches: 407 evaluations for 150 iterations)
         # is cut off at twice the iterations, deterministically.
-        # No gradient-norm stop (SciPy's default is an absolute 1e-5): the saturating cost (3.18)
-        # is flat to ~1e-5 where the model predicts the system far from the target, and a search
-        # there (two-actuator Pendubot seed 2, searches 2-3) stopped after 0-1 iterations. The
-        # quasi-Newton steps do not depend on the gradient's scale; the search ends at maxiter,
-        # at the evaluation budget, on a relative reduction below ftol or a failed line search.
         options={
             "maxiter": max_iterations,
             "maxfun": EVALUATIONS_PER_ITERATION * max_iterations,
             "maxcor": 20,
+            # No gradient-norm stop (SciPy's default is an absolute 1e-5): the saturating cost
+            # (3.18) is flat to ~1e-5 where the model predicts the system far from the target,
+            # and a search there (two-actuator Pendubot seed 2, searches 2-3) stopped after 0-1
+            # iterations. The quasi-Newton steps do not depend on the gradient's scale; the
+            # search ends at maxiter, the evaluation budget, ftol or a failed line search.
             "gtol": 0.0,
         },
     )
