@@ -117,6 +117,11 @@ def test_table_values_of_the_variants_and_the_unicycle() -> None:
     assert full.learned_state_names(layout) == tuple(
         name for name in layout.state_names if name not in ("x", "y")
     )
+    shipped, variant = unicycle.model_dump(), full.model_dump()
+    assert {key for key in shipped if shipped[key] != variant[key]} == {"name", "model"}
+    assert {key for key in shipped["model"] if shipped["model"][key] != variant["model"][key]} == {
+        "learned_state"
+    }
     # The learned state is Markov: shifting the left-out entries changes no learned derivative.
     from pilco_cli.systems import get_system
 
