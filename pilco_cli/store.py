@@ -53,6 +53,18 @@ import numpy as np
 
 from pilco_cli import __version__
 from pilco_cli.errors import PilcoUserError
+from pilco_cli.h5tree import (
+    COMPLETE,
+    attribute_value,
+    attributes_of,
+    check_tree,
+    complete_children,
+    copy_except,
+    find_complete_group,
+    normalise_path,
+    read_tree,
+    write_tree,
+)
 
 LAYOUT_VERSION = 1
 RUN_FILE = "run.h5"
@@ -60,7 +72,6 @@ TASK_FILE = "task.yaml"
 LOCK_FILE = "run.lock"
 TEMP_SUFFIX = ".tmp"
 ROOT_ATTRIBUTES = ("pilco_version", "task", "seed", "created", "layout_version")
-COMPLETE = "complete"
 LOCK_PATIENCE_S = 0.2
 _STAGING = re.compile(r"^\..+\.creating-\d+$")
 
@@ -218,7 +229,7 @@ class RunDirectory:
     def attributes(self) -> dict:
         """The root attributes (``pilco_version``, ``task``, ``seed``, ``created``, ...)."""
         with self._read() as handle:
-            return _attributes_of(handle)
+            return attributes_of(handle)
 
     def rollouts(self) -> list[StoredRollout]:
         """All complete rollouts, in order of their index."""
@@ -227,33 +238,32 @@ class RunDirectory:
             if container is None:
                 return []
             return [
-                _stored_rollout(int(name), container[name])
-                for name in _complete_children(container)
+                _stored_rollout(int(name), container[name]) for name in complete_children(container)
             ]
 
     def read_group(self, path: str) -> dict:
         """The nested dict of datasets below the complete group ``path`` (arrays as NumPy)."""
         with self._read() as handle:
-            return _read_tree(self._complete_group(handle, path))
+            return read_tree(self._complete_group(handle, path))
 
     def group_attributes(self, path: str) -> dict:
         """The attributes given to ``write_group`` for the complete group ``path``."""
         with self._read() as handle:
-            attributes = _attributes_of(self._complete_group(handle, path))
+            attributes = attributes_of(self._complete_group(handle, path))
         attributes.pop(COMPLETE, None)
         return attributes
 
     def has_group(self, path: str) -> bool:
         """Whether ``path`` is a group that is not (inside) a partly written one."""
         with self._read() as handle:
-            return _find_complete_group(handle, _normalise(path)) is not None
+            return find_complete_group(handle, normalise_path(path)) is not None
 
     def group_names(self, path: str) -> list[str]:
         """Sorted names of the complete child groups of ``path`` ("" is the root); KeyError if
         ``path`` is not a complete group."""
         with self._read() as handle:
-            group = handle if _normalise(path) == "" else self._complete_group(handle, path)
-            return _complete_children(group)
+            group = handle if normalise_path(path) == "" else self._complete_group(handle, path)
+            return complete_children(group)
 
     # ---- writing ----------------------------------------------------------------------------
 
@@ -277,7 +287,7 @@ class RunDirectory:
 
         def add(handle: h5py.File) -> None:
             container = handle.require_group("rollouts")
-            names = _complete_children(container)
+            names = complete_children(container)
             if names:
                 previous = container[names[-1]]
                 if (previous["states"].shape[1], previous["actions"].shape[1]) != (
@@ -309,21 +319,21 @@ class RunDirectory:
 
         Values: NumPy arrays, lists, numbers, bools, strings (datasets) or dicts (sub-groups).
         """
-        key = _normalise(path)
+        key = normalise_path(path)
         if key == "":
             raise ValueError("cannot write the root group")
         attrs = dict(attrs or {})
         if COMPLETE in attrs:
             raise ValueError(f"attribute name {COMPLETE!r} is reserved")
-        _check_tree(tree)
+        check_tree(tree)
         self._acquire_lock()
 
         def write(handle: h5py.File) -> None:
             group = handle.create_group(key)
             group.attrs[COMPLETE] = False
-            _write_tree(group, tree)
+            write_tree(group, tree)
             for name, value in attrs.items():
-                group.attrs[name] = _attribute_value(value)
+                group.attrs[name] = attribute_value(value)
             group.attrs[COMPLETE] = True
 
         with h5py.File(self.path / RUN_FILE, "r") as handle:  # the current file, not a snapshot
@@ -332,7 +342,7 @@ class RunDirectory:
 
     def delete_group(self, path: str) -> None:
         """Atomically remove the group ``path`` (and everything below it) if it exists."""
-        key = _normalise(path)
+        key = normalise_path(path)
         if key == "":
             raise ValueError("cannot delete the root group")
         self._acquire_lock()
@@ -349,7 +359,7 @@ class RunDirectory:
         return h5py.File(self.path / RUN_FILE, "r")
 
     def _complete_group(self, handle: h5py.File, path: str) -> h5py.Group:
-        group = _find_complete_group(handle, _normalise(path))
+        group = find_complete_group(handle, normalise_path(path))
         if group is None:
             raise KeyError(f"no complete group {path!r} in {self.path / RUN_FILE}")
         return group
@@ -370,7 +380,7 @@ class RunDirectory:
                     edit(handle)
             else:
                 with h5py.File(current, "r") as source, h5py.File(temporary, "w") as target:
-                    _copy_except(source, target, replacing)
+                    copy_except(source, target, replacing)
                     edit(target)
             _fsync_path(temporary)
         except BaseException:
@@ -414,41 +424,6 @@ class RunDirectory:
 # ---- helpers --------------------------------------------------------------------------------
 
 
-def _normalise(path: str) -> str:
-    parts = [part for part in str(path).split("/") if part]
-    for part in parts:
-        if part in (".", ".."):
-            raise ValueError(f"invalid group path {path!r}")
-    return "/".join(parts)
-
-
-def _is_incomplete(group: h5py.Group) -> bool:
-    return COMPLETE in group.attrs and not bool(group.attrs[COMPLETE])
-
-
-def _find_complete_group(handle: h5py.File, key: str) -> h5py.Group | None:
-    group: h5py.Group = handle
-    for part in key.split("/") if key else []:
-        child = group.get(part)
-        if not isinstance(child, h5py.Group) or _is_incomplete(child):
-            return None
-        group = child
-    return group
-
-
-def _sort_key(name: str) -> tuple[int, int, str]:
-    return (0, int(name), "") if name.isdigit() else (1, 0, name)
-
-
-def _complete_children(group: h5py.Group) -> list[str]:
-    names = [
-        name
-        for name, child in group.items()
-        if isinstance(child, h5py.Group) and not _is_incomplete(child)
-    ]
-    return sorted(names, key=_sort_key)
-
-
 def _check_rollout(
     states: np.ndarray,
     observed: np.ndarray,
@@ -482,84 +457,6 @@ def _stored_rollout(index: int, group: h5py.Group) -> StoredRollout:
         dt=float(group.attrs["dt"]),
         aborted=bool(group.attrs["aborted"]),
     )
-
-
-def _check_tree(tree: Mapping[str, Any]) -> None:
-    for name, value in tree.items():
-        if not isinstance(name, str) or not name or "/" in name or "\x00" in name or name == ".":
-            raise ValueError(f"invalid group member name {name!r}")
-        if isinstance(value, Mapping):
-            _check_tree(value)
-        elif isinstance(value, str) and "\x00" in value:
-            raise ValueError(f"cannot store {name!r}: HDF5 strings end at a NUL character")
-        elif value is None or np.asarray(value).dtype == object:
-            raise ValueError(f"cannot store {name!r} = {value!r} (not an array, number or string)")
-
-
-def _write_tree(group: h5py.Group, tree: Mapping[str, Any]) -> None:
-    for name, value in tree.items():
-        if isinstance(value, Mapping):
-            _write_tree(group.create_group(name), value)
-        elif isinstance(value, str):
-            group.create_dataset(name, data=value, dtype=h5py.string_dtype())
-        else:
-            array = np.asarray(value)
-            if array.dtype.kind == "U":
-                group.create_dataset(name, data=array.astype(object), dtype=h5py.string_dtype())
-            else:
-                group.create_dataset(name, data=array)
-
-
-def _read_tree(group: h5py.Group) -> dict:
-    tree: dict[str, Any] = {}
-    for name, child in group.items():
-        if isinstance(child, h5py.Group):
-            tree[name] = _read_tree(child)
-        elif h5py.check_string_dtype(child.dtype) is not None:
-            values = child.asstr()[()]
-            tree[name] = values if isinstance(values, str) else np.asarray(values, dtype=str)
-        else:
-            values = child[()]
-            tree[name] = values.item() if child.ndim == 0 else values
-    return tree
-
-
-def _attribute_value(value: Any) -> Any:
-    if isinstance(value, str | bool | int | float | np.generic):
-        return value
-    array = np.asarray(value)
-    if array.dtype.kind == "U":
-        return array.astype(object)
-    if array.dtype == object:
-        raise ValueError(f"cannot store attribute value {value!r}")
-    return array
-
-
-def _attributes_of(group: h5py.Group) -> dict:
-    attributes: dict[str, Any] = {}
-    for name, value in group.attrs.items():
-        if isinstance(value, bytes):
-            value = value.decode()
-        elif isinstance(value, np.generic):
-            value = value.item()
-        elif isinstance(value, np.ndarray) and value.dtype == object:
-            value = np.asarray([v.decode() if isinstance(v, bytes) else v for v in value], str)
-        attributes[name] = value
-    return attributes
-
-
-def _copy_except(source: h5py.Group, target: h5py.Group, skip: str) -> None:
-    """Copy ``source`` into ``target`` (attributes included) leaving out the path ``skip``."""
-    for name, value in source.attrs.items():
-        target.attrs[name] = value
-    head, _, rest = skip.partition("/")
-    for name in source:
-        if name == head and not rest:
-            continue
-        if name == head and isinstance(source[name], h5py.Group):
-            _copy_except(source[name], target.create_group(name), rest)
-        else:
-            source.copy(source[name], target, name=name)
 
 
 def _fsync_path(path: Path) -> None:

@@ -576,7 +576,7 @@ def test_a_write_stopped_at_any_stage_changes_nothing(tmp_path, monkeypatch, sta
     }
     if stage == "copy":
         monkeypatch.setattr("shutil.copyfile", die)
-        monkeypatch.setattr("pilco_cli.store._copy_except", die)
+        monkeypatch.setattr("pilco_cli.store.copy_except", die)
     elif stage == "dataset":
         monkeypatch.setattr("h5py.Group.create_dataset", die)
         del operations["delete group"]  # creates no dataset

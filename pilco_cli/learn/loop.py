@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
@@ -33,8 +33,10 @@ from pilco_cli.learn.serialize import (
     policy_group,
 )
 from pilco_cli.policies import policy_actions
-from pilco_cli.store import RunDirectory
 from pilco_cli.systems.integrate import simulate
+
+if TYPE_CHECKING:  # the run directory is passed in: the store is a layer above learning
+    from pilco_cli.store import RunDirectory
 
 Event = Callable[[str, dict[str, Any]], None]
 
