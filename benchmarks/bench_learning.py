@@ -158,6 +158,12 @@ def main() -> None:
     parser.add_argument(
         "--rewrite", action="store_true", help="only rewrite <task>.md from <task>.json and notes"
     )
+    parser.add_argument(
+        "--rerun",
+        action="store_true",
+        help="train the given seeds again even if <task>.json has them (their rows are replaced "
+        "when the new runs finish; an unfinished run in benchmarks/scratch/ is resumed)",
+    )
     args = parser.parse_args()
     from pilco_cli.spec import load_task
 
@@ -167,6 +173,8 @@ def main() -> None:
         return
     previous = RESULTS / f"{name}.json"
     done = {row["seed"] for row in json.loads(previous.read_text())} if previous.exists() else set()
+    if args.rerun:
+        done = set()
     for seed in args.seeds:
         if seed in done:
             continue
