@@ -3,7 +3,7 @@
     python benchmarks/bench_learning.py tasks/cartpole.yaml --seeds 0 1 2 3 4
 
 For each seed: `pilco train` (Algorithm 2), `pilco evaluate` with the task's 1,000 rollouts
-(Algorithm 3), and the figures of the first seed (`pilco report`). Results go to
+(Algorithm 3), and the figures of seed 0 or of `--figures-seed S` (`pilco report`). Results go to
 `benchmarks/results/<task>.json` and `<task>.md` after every seed (so a long benchmark can be
 stopped and restarted: completed seeds are read back, an interrupted run is resumed). Run
 directories live in `benchmarks/scratch/` (git-ignored).
@@ -25,7 +25,7 @@ SCRATCH = HERE / "scratch"
 NOTES = HERE / "notes"  # <task>.md: remarks appended to the results table (how seeds were run)
 
 
-def train_and_evaluate(task_path: Path, seed: int) -> dict:
+def train_and_evaluate(task_path: Path, seed: int, figures_seed: int = 0) -> dict:
     from pilco_cli.evaluate import evaluate_run, run_context, store_evaluation
     from pilco_cli.learn.loop import train
     from pilco_cli.report import write_report
@@ -63,7 +63,7 @@ def train_and_evaluate(task_path: Path, seed: int) -> dict:
         result = evaluate_run(run)
         store_evaluation(run, result)
         evaluate_seconds = time.perf_counter() - began
-        if seed == 0:
+        if seed == figures_seed:
             figures = RESULTS / task.name
             write_report(run, figures)
     stages = {
@@ -164,6 +164,13 @@ def main() -> None:
         help="train the given seeds again even if <task>.json has them (their rows are replaced "
         "when the new runs finish; an unfinished run in benchmarks/scratch/ is resumed)",
     )
+    parser.add_argument(
+        "--figures-seed",
+        type=int,
+        default=0,
+        help="the seed whose run draws benchmarks/results/<task>/ (default 0); set it to a seed "
+        "not being run to keep the committed figures",
+    )
     args = parser.parse_args()
     from pilco_cli.spec import load_task
 
@@ -179,7 +186,7 @@ def main() -> None:
         if seed in done:
             continue
         print(f"{name}: seed {seed}", flush=True)
-        row = train_and_evaluate(args.task, seed)
+        row = train_and_evaluate(args.task, seed, args.figures_seed)
         write_results(name, [row], report_values(name))
         print(json.dumps(row), flush=True)
 
