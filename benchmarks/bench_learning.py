@@ -25,7 +25,9 @@ SCRATCH = HERE / "scratch"
 NOTES = HERE / "notes"  # <task>.md: remarks appended to the results table (how seeds were run)
 
 
-def train_and_evaluate(task_path: Path, seed: int, figures_seed: int = 0) -> dict:
+def train_and_evaluate(
+    task_path: Path, seed: int, figures_seed: int = 0, rerun: bool = False
+) -> dict:
     from pilco_cli.evaluate import evaluate_run, run_context, store_evaluation
     from pilco_cli.learn.loop import train
     from pilco_cli.report import write_report
@@ -35,6 +37,10 @@ def train_and_evaluate(task_path: Path, seed: int, figures_seed: int = 0) -> dic
     task = load_task(task_path)
     run_path = SCRATCH / f"{task.name}-seed{seed}"
     resumed = (run_path / "run.h5").exists()
+    if resumed and rerun:
+        # A finished (evaluated) run in scratch is the one being replaced, not one to resume.
+        with RunDirectory.open(run_path) as previous:
+            resumed = not previous.has_group("evaluation")
     if resumed:
         run = RunDirectory.open(run_path, write=True)
     else:
@@ -162,7 +168,8 @@ def main() -> None:
         "--rerun",
         action="store_true",
         help="train the given seeds again even if <task>.json has them (their rows are replaced "
-        "when the new runs finish; an unfinished run in benchmarks/scratch/ is resumed)",
+        "when the new runs finish; an unfinished run in benchmarks/scratch/ is resumed, a "
+        "finished one is trained afresh)",
     )
     parser.add_argument(
         "--figures-seed",
@@ -186,7 +193,7 @@ def main() -> None:
         if seed in done:
             continue
         print(f"{name}: seed {seed}", flush=True)
-        row = train_and_evaluate(args.task, seed, args.figures_seed)
+        row = train_and_evaluate(args.task, seed, args.figures_seed, args.rerun)
         write_results(name, [row], report_values(name))
         print(json.dumps(row), flush=True)
 

@@ -18,7 +18,13 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pilco_cli.policies", "pilco_cli.costs"),
     ("pilco_cli.propagate",),
     ("pilco_cli.learn",),
-    ("pilco_cli.evaluate", "pilco_cli.report", "pilco_cli.store", "pilco_cli.cli"),
+    (
+        "pilco_cli.evaluate",
+        "pilco_cli.report",
+        "pilco_cli.store",
+        "pilco_cli.h5tree",
+        "pilco_cli.cli",
+    ),
 )
 PROBED = {
     "pilco_cli.spec": "pilco_cli.spec",
