@@ -40,10 +40,11 @@ policy:
   kind: rbf
   basis_functions: 150  # Table C.2
 random_rollouts:
-  # The report does not give the initial experience for the Pendubot. Its accounting suggests
-  # about 15 s: learned after 85.8 s (Table 3.9) with the first swing-up after 23 searches and
-  # solved after 26 (Fig. 3.26), i.e. 23 trials of 2.55 s plus three of a growing horizon
-  # (~3.2, 4.0, 5.0 s) = ~71 s of policy trials. Six random rollouts of T_init = 15.3 s.
+  # The report does not give the initial experience for the Pendubot. Its totals leave room
+  # for 15-31 s: learned after 85.8 s (Table 3.9) with the first swing-up after 23 searches and
+  # solved after 26 (Fig. 3.26) leaves ~15 s beside the trials; 1 + 30 trials of the horizons
+  # Algorithm 2 grows from T_init make ~107 s of the 136 s of interaction. Six random rollouts of
+  # T_init = 15.3 s (benchmarks/tasks/pendubot-random12.yaml: twelve).
   count: 6
   duration: 2.55
 policy_searches: 30  # PS (Table C.2)

@@ -43,8 +43,9 @@ policy:
   kind: rbf
   basis_functions: 150  # Table C.2 (one RBF network per actuator, section 3.7.2)
 random_rollouts:
-  # Not given. Table 3.10's accounting suggests 15 s: learned after 40 s and 10 trials, i.e.
-  # 10 policy trials of T_init = 2.5 s plus 15 s of random experience. Six rollouts of T_init.
+  # Not given. Six rollouts of T_init (15 s), as benchmarks/tasks/pendubot-random6.yaml. Table
+  # 3.10 (learned after 40 s and 10 trials) does not decide it: 10 trials of 2.5 s plus 15 s of
+  # random experience fit it, and so does one random trial with the horizon grown from trial 6.
   count: 6
   duration: 2.5
 policy_searches: 30  # not given for this experiment: Table C.2's PS
