@@ -7,6 +7,13 @@ For each seed: `pilco train` (Algorithm 2), `pilco evaluate` with the task's 1,0
 `benchmarks/results/<task>.json` and `<task>.md` after every seed (so a long benchmark can be
 stopped and restarted: completed seeds are read back, an interrupted run is resumed). Run
 directories live in `benchmarks/scratch/` (git-ignored).
+
+A run that outlasts a working session can be carried to the next one in git:
+`--checkpoint --seeds S` copies the unfinished scratch runs of those seeds (their `task.yaml` and
+a committed state of `run.h5`, whose writes are atomic replacements, so a copy taken while the run
+is training is consistent) to `benchmarks/checkpoints/<task>-seed<S>/`. A later benchmark of the
+same seed whose scratch run is missing resumes from there, and a seed that finishes deletes its
+checkpoint.
 """
 
 from __future__ import annotations
@@ -22,6 +29,7 @@ from pathlib import Path
 HERE = Path(__file__).resolve().parent
 RESULTS = HERE / "results"
 SCRATCH = HERE / "scratch"
+CHECKPOINTS = HERE / "checkpoints"
 NOTES = HERE / "notes"  # <task>.md: remarks appended to the results table (how seeds were run)
 
 
@@ -36,6 +44,7 @@ def train_and_evaluate(
 
     task = load_task(task_path)
     run_path = SCRATCH / f"{task.name}-seed{seed}"
+    restore_checkpoint(run_path)
     resumed = (run_path / "run.h5").exists()
     if resumed and rerun:
         # A finished (evaluated) run in scratch is the one being replaced, not one to resume.
@@ -87,6 +96,31 @@ def train_and_evaluate(
         "evaluate_wall_s": evaluate_seconds,
         **stages,
     }
+
+
+def save_checkpoint(run_path: Path) -> Path:
+    """Copy an unfinished scratch run's ``task.yaml`` and ``run.h5`` to ``benchmarks/checkpoints/``
+    (through a temporary name, so an interrupted copy never looks like a checkpoint)."""
+    target = CHECKPOINTS / run_path.name
+    staging = CHECKPOINTS / f".{run_path.name}.partial"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    for name in ("task.yaml", "run.h5"):
+        shutil.copy2(run_path / name, staging / name)
+    shutil.rmtree(target, ignore_errors=True)
+    staging.rename(target)
+    return target
+
+
+def restore_checkpoint(run_path: Path) -> bool:
+    """Put a checkpointed run back into scratch when scratch has no run of that name."""
+    source = CHECKPOINTS / run_path.name
+    if (run_path / "run.h5").exists() or not (source / "run.h5").exists():
+        return False
+    shutil.rmtree(run_path, ignore_errors=True)
+    shutil.copytree(source, run_path)
+    print(f"  resuming {run_path.name} from {source}", flush=True)
+    return True
 
 
 def write_results(task_name: str, new_rows: list[dict], report_text: str) -> list[dict]:
@@ -172,6 +206,12 @@ def main() -> None:
         "finished one is trained afresh)",
     )
     parser.add_argument(
+        "--checkpoint",
+        action="store_true",
+        help="only copy the unfinished scratch runs of the given seeds to benchmarks/checkpoints/ "
+        "(committed, so that the next working session can resume them)",
+    )
+    parser.add_argument(
         "--figures-seed",
         type=int,
         default=0,
@@ -185,6 +225,12 @@ def main() -> None:
     if args.rewrite:
         write_results(name, [], report_values(name))
         return
+    if args.checkpoint:
+        for seed in args.seeds:
+            run_path = SCRATCH / f"{name}-seed{seed}"
+            if (run_path / "run.h5").exists():
+                print(f"{run_path.name} -> {save_checkpoint(run_path)}")
+        return
     previous = RESULTS / f"{name}.json"
     done = {row["seed"] for row in json.loads(previous.read_text())} if previous.exists() else set()
     if args.rerun:
@@ -195,6 +241,7 @@ def main() -> None:
         print(f"{name}: seed {seed}", flush=True)
         row = train_and_evaluate(args.task, seed, args.figures_seed, args.rerun)
         write_results(name, [row], report_values(name))
+        shutil.rmtree(CHECKPOINTS / f"{name}-seed{seed}", ignore_errors=True)
         print(json.dumps(row), flush=True)
 
 

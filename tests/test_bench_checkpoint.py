@@ -1,0 +1,82 @@
+"""The learning benchmark's checkpoints: an unfinished scratch run copied out and put back."""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pilco_cli.store import RunDirectory
+
+REPO_ROOT = Path(__file__).resolve().parents[1]
+TASK_YAML = "name: cartpole\nsystem:\n  kind: cartpole\n"
+
+
+@pytest.fixture()
+def bench(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
+    spec = importlib.util.spec_from_file_location(
+        "bench_learning", REPO_ROOT / "benchmarks" / "bench_learning.py"
+    )
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    monkeypatch.setattr(module, "SCRATCH", tmp_path / "scratch")
+    monkeypatch.setattr(module, "CHECKPOINTS", tmp_path / "checkpoints")
+    return module
+
+
+def _unfinished_run(scratch: Path, rollouts: int) -> Path:
+    path = scratch / "cartpole-seed3"
+    run = RunDirectory.create(
+        path, runs_root=scratch, task_name="cartpole", task_yaml=TASK_YAML, seed=3
+    )
+    with run:
+        for index in range(rollouts):
+            states = np.full((4, 4), float(index))
+            run.append_rollout(
+                states=states,
+                observed=states + 0.5,
+                actions=np.zeros((3, 1)),
+                kind="random",
+                policy_search=-1,
+                dt=0.1,
+                aborted=False,
+            )
+    return path
+
+
+def test_a_checkpoint_restores_the_run_where_scratch_lost_it(bench, tmp_path: Path) -> None:
+    run_path = _unfinished_run(tmp_path / "scratch", rollouts=2)
+    saved = bench.save_checkpoint(run_path)
+    assert sorted(p.name for p in saved.iterdir()) == ["run.h5", "task.yaml"]
+    # The run goes on after the checkpoint: the checkpoint keeps what it copied.
+    with RunDirectory.open(run_path, write=True) as run:
+        run.append_rollout(
+            states=np.ones((4, 4)),
+            observed=np.ones((4, 4)),
+            actions=np.zeros((3, 1)),
+            kind="random",
+            policy_search=-1,
+            dt=0.1,
+            aborted=False,
+        )
+    assert not bench.restore_checkpoint(run_path)  # scratch still has its run: left alone
+    with RunDirectory.open(run_path) as run:
+        assert len(run.rollouts()) == 3
+
+    for child in run_path.iterdir():
+        child.unlink()
+    run_path.rmdir()
+    assert bench.restore_checkpoint(run_path)
+    with RunDirectory.open(run_path, write=True) as run:
+        restored = run.rollouts()
+        assert run.task_yaml() == TASK_YAML
+    assert len(restored) == 2
+    np.testing.assert_array_equal(restored[1].states, np.full((4, 4), 1.0))
+
+
+def test_without_a_checkpoint_nothing_is_restored(bench, tmp_path: Path) -> None:
+    run_path = tmp_path / "scratch" / "cartpole-seed3"
+    assert not bench.restore_checkpoint(run_path)
+    assert not run_path.exists()
