@@ -33,6 +33,11 @@ CHECKPOINTS = HERE / "checkpoints"
 NOTES = HERE / "notes"  # <task>.md: remarks appended to the results table (how seeds were run)
 
 
+def run_name(task_name: str, seed: int) -> str:
+    """The name of a seed's run directory in scratch and in checkpoints."""
+    return f"{task_name}-seed{seed}"
+
+
 def train_and_evaluate(
     task_path: Path, seed: int, figures_seed: int = 0, rerun: bool = False
 ) -> dict:
@@ -40,12 +45,12 @@ def train_and_evaluate(
     from pilco_cli.learn.loop import train
     from pilco_cli.report import write_report
     from pilco_cli.spec import dump_task, load_task
-    from pilco_cli.store import RunDirectory
+    from pilco_cli.store import RUN_FILE, RunDirectory
 
     task = load_task(task_path)
-    run_path = SCRATCH / f"{task.name}-seed{seed}"
+    run_path = SCRATCH / run_name(task.name, seed)
     restore_checkpoint(run_path)
-    resumed = (run_path / "run.h5").exists()
+    resumed = (run_path / RUN_FILE).exists()
     if resumed and rerun:
         # A finished (evaluated) run in scratch is the one being replaced, not one to resume.
         with RunDirectory.open(run_path) as previous:
@@ -101,11 +106,13 @@ def train_and_evaluate(
 def save_checkpoint(run_path: Path) -> Path:
     """Copy an unfinished scratch run's ``task.yaml`` and ``run.h5`` to ``benchmarks/checkpoints/``
     (through a temporary name, so an interrupted copy never looks like a checkpoint)."""
+    from pilco_cli.store import RUN_FILE, TASK_FILE
+
     target = CHECKPOINTS / run_path.name
     staging = CHECKPOINTS / f".{run_path.name}.partial"
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)
-    for name in ("task.yaml", "run.h5"):
+    for name in (TASK_FILE, RUN_FILE):
         shutil.copy2(run_path / name, staging / name)
     shutil.rmtree(target, ignore_errors=True)
     staging.rename(target)
@@ -114,8 +121,10 @@ def save_checkpoint(run_path: Path) -> Path:
 
 def restore_checkpoint(run_path: Path) -> bool:
     """Put a checkpointed run back into scratch when scratch has no run of that name."""
+    from pilco_cli.store import RUN_FILE
+
     source = CHECKPOINTS / run_path.name
-    if (run_path / "run.h5").exists() or not (source / "run.h5").exists():
+    if (run_path / RUN_FILE).exists() or not (source / RUN_FILE).exists():
         return False
     shutil.rmtree(run_path, ignore_errors=True)
     shutil.copytree(source, run_path)
@@ -226,9 +235,11 @@ def main() -> None:
         write_results(name, [], report_values(name))
         return
     if args.checkpoint:
+        from pilco_cli.store import RUN_FILE
+
         for seed in args.seeds:
-            run_path = SCRATCH / f"{name}-seed{seed}"
-            if (run_path / "run.h5").exists():
+            run_path = SCRATCH / run_name(name, seed)
+            if (run_path / RUN_FILE).exists():
                 print(f"{run_path.name} -> {save_checkpoint(run_path)}")
         return
     previous = RESULTS / f"{name}.json"
@@ -241,7 +252,7 @@ def main() -> None:
         print(f"{name}: seed {seed}", flush=True)
         row = train_and_evaluate(args.task, seed, args.figures_seed, args.rerun)
         write_results(name, [row], report_values(name))
-        shutil.rmtree(CHECKPOINTS / f"{name}-seed{seed}", ignore_errors=True)
+        shutil.rmtree(CHECKPOINTS / run_name(name, seed), ignore_errors=True)
         print(json.dumps(row), flush=True)
 
 

@@ -26,6 +26,19 @@ def bench(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
     return module
 
 
+def _append_rollout(run: RunDirectory, value: float) -> None:
+    states = np.full((4, 4), value)
+    run.append_rollout(
+        states=states,
+        observed=states + 0.5,
+        actions=np.zeros((3, 1)),
+        kind="random",
+        policy_search=-1,
+        dt=0.1,
+        aborted=False,
+    )
+
+
 def _unfinished_run(scratch: Path, rollouts: int) -> Path:
     path = scratch / "cartpole-seed3"
     run = RunDirectory.create(
@@ -33,16 +46,7 @@ def _unfinished_run(scratch: Path, rollouts: int) -> Path:
     )
     with run:
         for index in range(rollouts):
-            states = np.full((4, 4), float(index))
-            run.append_rollout(
-                states=states,
-                observed=states + 0.5,
-                actions=np.zeros((3, 1)),
-                kind="random",
-                policy_search=-1,
-                dt=0.1,
-                aborted=False,
-            )
+            _append_rollout(run, float(index))
     return path
 
 
@@ -52,15 +56,7 @@ def test_a_checkpoint_restores_the_run_where_scratch_lost_it(bench, tmp_path: Pa
     assert sorted(p.name for p in saved.iterdir()) == ["run.h5", "task.yaml"]
     # The run goes on after the checkpoint: the checkpoint keeps what it copied.
     with RunDirectory.open(run_path, write=True) as run:
-        run.append_rollout(
-            states=np.ones((4, 4)),
-            observed=np.ones((4, 4)),
-            actions=np.zeros((3, 1)),
-            kind="random",
-            policy_search=-1,
-            dt=0.1,
-            aborted=False,
-        )
+        _append_rollout(run, 9.0)
     assert not bench.restore_checkpoint(run_path)  # scratch still has its run: left alone
     with RunDirectory.open(run_path) as run:
         assert len(run.rollouts()) == 3
