@@ -14,6 +14,12 @@ a committed state of `run.h5`, whose writes are atomic replacements, so a copy t
 is training is consistent) to `benchmarks/checkpoints/<task>-seed<S>/`. A later benchmark of the
 same seed whose scratch run is missing resumes from there, and a seed that finishes deletes its
 checkpoint.
+
+A task that differs from another only in its name and a larger `policy_searches` (PS bounds the
+loop of Algorithm 2 and nothing else) can go on from that task's runs instead of repeating them:
+`--continue-from OTHER_TASK.yaml` copies each seed's run of OTHER_TASK (scratch, else its
+checkpoint; finished or not, its evaluation dropped) under the new task and resumes it, and the
+results row records `continued_from`.
 """
 
 from __future__ import annotations
@@ -39,7 +45,11 @@ def run_name(task_name: str, seed: int) -> str:
 
 
 def train_and_evaluate(
-    task_path: Path, seed: int, figures_seed: int = 0, rerun: bool = False
+    task_path: Path,
+    seed: int,
+    figures_seed: int = 0,
+    rerun: bool = False,
+    continue_from: Path | None = None,
 ) -> dict:
     from pilco_cli.evaluate import evaluate_run, run_context, store_evaluation
     from pilco_cli.learn.loop import train
@@ -50,6 +60,9 @@ def train_and_evaluate(
     task = load_task(task_path)
     run_path = SCRATCH / run_name(task.name, seed)
     restore_checkpoint(run_path)
+    continued_from = (
+        None if continue_from is None else continue_run(run_path, task, continue_from, seed)
+    )
     resumed = (run_path / RUN_FILE).exists()
     if resumed and rerun:
         # A finished (evaluated) run in scratch is the one being replaced, not one to resume.
@@ -98,6 +111,7 @@ def train_and_evaluate(
         # of the stages stored in the run (the rollouts' few seconds are not among them).
         "train_wall_s": sum(stages.values()) if resumed else train_seconds,
         "resumed": resumed,
+        **({"continued_from": continued_from} if continued_from else {}),
         "evaluate_wall_s": evaluate_seconds,
         **stages,
     }
@@ -130,6 +144,51 @@ def restore_checkpoint(run_path: Path) -> bool:
     shutil.copytree(source, run_path)
     print(f"  resuming {run_path.name} from {source}", flush=True)
     return True
+
+
+def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str | None:
+    """Start the missing scratch run ``run_path`` of ``task`` from a copy of seed ``seed``'s run
+    of the task at ``source_task_path``, which must differ from ``task`` only in its name and a
+    smaller or equal ``policy_searches``. Returns the source run's name, or None when
+    ``run_path`` already exists or the source has no run of that seed."""
+    import h5py
+
+    from pilco_cli.spec import dump_task, load_task
+    from pilco_cli.store import LOCK_FILE, RUN_FILE, TASK_FILE, RunDirectory
+
+    if (run_path / RUN_FILE).exists():
+        return None
+    source_task = load_task(source_task_path)
+    source_name = run_name(source_task.name, seed)
+    source = SCRATCH / source_name
+    if not (source / RUN_FILE).exists():
+        source = CHECKPOINTS / source_name
+    if not (source / RUN_FILE).exists():
+        return None
+    ignored = {"name", "policy_searches", "seed"}
+    mine = {k: v for k, v in task.model_dump(mode="json").items() if k not in ignored}
+    theirs = {k: v for k, v in source_task.model_dump(mode="json").items() if k not in ignored}
+    differing = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
+    if differing:
+        raise SystemExit(f"--continue-from: the tasks differ in {', '.join(differing)}")
+    if task.policy_searches < source_task.policy_searches:
+        raise SystemExit("--continue-from: the new task has fewer policy searches")
+    staging = SCRATCH / f".{run_path.name}.continuing"
+    shutil.rmtree(staging, ignore_errors=True)
+    staging.mkdir(parents=True)
+    shutil.copy2(source / RUN_FILE, staging / RUN_FILE)
+    (staging / TASK_FILE).write_text(dump_task(task.updated({"seed": seed})), encoding="utf-8")
+    with h5py.File(staging / RUN_FILE, "r+") as handle:
+        handle.attrs["task"] = task.name
+        handle.attrs["continued_from"] = source_name
+    with RunDirectory.open(staging, write=True) as run:
+        if run.has_group("evaluation"):
+            run.delete_group("evaluation")
+    (staging / LOCK_FILE).unlink(missing_ok=True)
+    shutil.rmtree(run_path, ignore_errors=True)
+    staging.rename(run_path)
+    print(f"  {run_path.name} continues {source}", flush=True)
+    return source_name
 
 
 def write_results(task_name: str, new_rows: list[dict], report_text: str) -> list[dict]:
@@ -227,6 +286,12 @@ def main() -> None:
         help="the seed whose run draws benchmarks/results/<task>/ (default 0); set it to a seed "
         "not being run to keep the committed figures",
     )
+    parser.add_argument(
+        "--continue-from",
+        type=Path,
+        help="a task that differs from TASK only in its name and fewer policy searches: each "
+        "seed whose run is missing starts from a copy of that task's run of the seed",
+    )
     args = parser.parse_args()
     from pilco_cli.spec import load_task
 
@@ -250,7 +315,7 @@ def main() -> None:
         if seed in done:
             continue
         print(f"{name}: seed {seed}", flush=True)
-        row = train_and_evaluate(args.task, seed, args.figures_seed, args.rerun)
+        row = train_and_evaluate(args.task, seed, args.figures_seed, args.rerun, args.continue_from)
         write_results(name, [row], report_values(name))
         shutil.rmtree(CHECKPOINTS / run_name(name, seed), ignore_errors=True)
         print(json.dumps(row), flush=True)

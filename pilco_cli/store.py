@@ -163,7 +163,7 @@ class RunDirectory:
         Raises PilcoUserError if ``path`` is missing, not a run directory, or unreadable.
         """
         run = cls(Path(path).absolute())
-        fix = "give the directory of a run made by `pilco learn`"
+        fix = "give the directory of a run made by `pilco train`"
         if not run.path.is_dir():
             what = "no such directory" if not run.path.exists() else "not a directory"
             raise PilcoUserError(f"{what}; expected a run directory", str(path), fix)

@@ -76,3 +76,51 @@ def test_without_a_checkpoint_nothing_is_restored(bench, tmp_path: Path) -> None
     run_path = tmp_path / "scratch" / "cartpole-seed3"
     assert not bench.restore_checkpoint(run_path)
     assert not run_path.exists()
+
+
+def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path: Path) -> None:
+    from pilco_cli.spec import load_task
+
+    source_path = _unfinished_run(tmp_path / "scratch", rollouts=2)
+    with RunDirectory.open(source_path, write=True) as run:
+        run.write_group("evaluation", {"distance": np.ones(3)})
+    source_task_file = REPO_ROOT / "tasks" / "cartpole.yaml"
+    source_task = load_task(source_task_file)
+    more = source_task.updated(
+        {"name": "cartpole-more", "policy_searches": source_task.policy_searches + 10}
+    )
+    run_path = tmp_path / "scratch" / "cartpole-more-seed3"
+
+    assert bench.continue_run(run_path, more, source_task_file, 3) == "cartpole-seed3"
+    with RunDirectory.open(run_path) as run:
+        assert len(run.rollouts()) == 2
+        assert not run.has_group("evaluation")
+        assert run.attributes()["task"] == "cartpole-more"
+        assert load_task_text(run.task_yaml()).policy_searches == more.policy_searches
+        assert load_task_text(run.task_yaml()).seed == 3
+    with RunDirectory.open(source_path) as run:  # the source run is left as it was
+        assert run.has_group("evaluation")
+        assert run.attributes()["task"] == "cartpole"
+    # A run that exists is not replaced.
+    assert bench.continue_run(run_path, more, source_task_file, 3) is None
+
+    other = more.updated({"name": "cartpole-other", "dt": 0.05})
+    with pytest.raises(SystemExit, match="differ in dt"):
+        bench.continue_run(
+            tmp_path / "scratch" / "cartpole-other-seed3", other, source_task_file, 3
+        )
+    fewer = source_task.updated({"name": "cartpole-fewer", "policy_searches": 1})
+    with pytest.raises(SystemExit, match="fewer policy searches"):
+        bench.continue_run(
+            tmp_path / "scratch" / "cartpole-fewer-seed3", fewer, source_task_file, 3
+        )
+    assert (
+        bench.continue_run(run_path.with_name("cartpole-more-seed4"), more, source_task_file, 4)
+        is None
+    )
+
+
+def load_task_text(text: str):
+    from pilco_cli.spec.loading import parse_task
+
+    return parse_task(text)
