@@ -13,7 +13,7 @@ compares the moment-matched long-term prediction (the one the policy search opti
 with the simulator: ``--rollouts`` rollouts of the same policy from p(x0). It prints V (the
 summed expected cost), the expected cost every few steps and the state standard deviations at a
 few steps. A model whose spread is far wider than the simulator's hides good policies from the
-search (benchmarks/notes/pendubot.md).
+search (benchmarks/notes/pendubot-random1.md).
 """
 
 from __future__ import annotations

@@ -1,6 +1,11 @@
 # Pendubot swing-up and balancing: torque at the inner joint only, zero-order-hold control.
 # Report: section 3.7.2, Table C.2 (parameters) and Table 3.9 (results: 94 % success, 5.4 % fail).
 # State order [dtheta2, dtheta3, theta2, theta3]; angles anticlockwise from upright.
+# Three settings depart from Table C.2 or fill what it leaves open, each below where it is set:
+# six random rollouts (not given), 500 inducing inputs (250) and 40 policy searches (30). With
+# Table C.2's values (benchmarks/tasks/pendubot-random1.yaml) every search of three seeds stayed
+# in a whip that throws the links past the upright (0.0-0.1 % success,
+# benchmarks/results/pendubot-random1.md).
 name: pendubot
 seed: 0
 system:
@@ -39,21 +44,34 @@ policy:
   kind: rbf
   basis_functions: 150  # Table C.2
 random_rollouts:
-  # The report does not give the initial experience for the Pendubot: our choice, one rollout of
-  # T_init as for the cart-pole.
-  count: 1
+  # The report does not give the initial experience for the Pendubot. Its totals leave room
+  # for 15-31 s: learned after 85.8 s (Table 3.9) with the first swing-up after 23 searches and
+  # solved after 26 (Fig. 3.26) leaves ~15 s beside the trials; 1 + 30 trials of the horizons
+  # Algorithm 2 grows from T_init make ~107 s of the 136 s of interaction. Six random rollouts of
+  # T_init = 15.3 s. With one, every search of three seeds stayed in the whip; with six, seed 0
+  # left it in two runs (benchmarks/results/pendubot-random6.md, pendubot-random6-m500.md).
+  count: 6
   duration: 2.55
-policy_searches: 30  # PS (Table C.2)
+# Table C.2: PS = 30. Seed 0 predicted its first swing-up at search 23, as the report's Fig. 3.26,
+# but its horizon grew more slowly afterwards: at search 30 it had reached 54 of the 134 steps,
+# and that policy held the links 6.3-6.7 cm from the target, just outside the 6 cm of success
+# (benchmarks/results/pendubot-random6-m500.md). Searches 31-34 grew it to 134 steps. The
+# interaction stays the bound: 1.5 x 136 s (Table 3.9) for the benchmark.
+policy_searches: 40
 model:
-  sparse: {inducing_points: 250, threshold: 250}  # Table C.2: 250; section 3.8.1: above 250
+  # Table C.2 gives 250. On the data of benchmarks/tasks/pendubot-random6.yaml's seed 0 (1,190
+  # points, search 30) the final policy's predicted A_T is 0.60 under its FITC-250 model, 0.49-0.52
+  # under other 250-point fits, 0.180 under FITC-500 and 0.180 under the full GP with the same
+  # hyperparameters: 250 inducing inputs keep the horizon from growing (A_T < 0.2).
+  sparse: {inducing_points: 500, threshold: 500}
 optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
   policy_iterations: 150
   # A second search from a fresh initialisation, in a second thread, until the first predicted
-  # success. Without it seed 0 of tasks/pendubot.yaml stayed for 25 searches in the local
-  # optimum that swings the inner link up and lets the outer one spin (predicted A_T 0.874 at
-  # every search, the prediction losing the outer angle after ~1.5 s).
+  # success. Without it seed 0 of benchmarks/tasks/pendubot-random1.yaml stayed for 25 searches
+  # in the local optimum that swings the inner link up and lets the outer one spin (predicted
+  # A_T 0.874 at every search, the prediction losing the outer angle after ~1.5 s).
   policy_restarts: 1
 evaluation:
   rollouts: 1000

@@ -62,6 +62,13 @@ REPORT = {
 }
 
 
+# Where a shipped task departs from its table, with the reason in the task file's comments.
+DEPARTURES = {
+    # PS = 30 in Table C.2; with 30 the horizon of seed 0 had reached 54 of 134 steps.
+    "pendubot": {"policy_searches": 40},
+}
+
+
 def test_every_shipped_task_is_checked_here() -> None:
     assert {path.stem for path in TASK_FILES} == set(REPORT)
 
@@ -78,7 +85,7 @@ def test_shipped_task_has_the_reports_values(name: str) -> None:
     assert task.cost.exploration == b
     assert (task.steps(task.horizon.initial), task.steps(task.horizon.max)) == (t_init, t_max)
     assert task.steps(task.evaluation.duration) == eval_steps
-    assert task.policy_searches == ps
+    assert task.policy_searches == DEPARTURES.get(name, {}).get("policy_searches", ps)
     assert (task.horizon.growth, task.horizon.grow_below) == (1.25, 0.2)
     if basis is None:
         assert task.policy.kind == "linear"

@@ -51,7 +51,7 @@ random_rollouts:
 policy_searches: 25  # PS (Table C.3)
 model:
   # Table C.3 gives 300. On the Pendubot 250 inducing inputs inflated the predicted spread
-  # (benchmarks/notes/pendubot.md: state std at step 15 3-5 times the full GP's) and kept the
+  # (benchmarks/notes/pendubot-random1.md: state std at step 15 3-5 times the full GP's) and kept the
   # horizon from growing; the cart-double's predictions lose the angles at 0.8 s while its trials
   # reach the target at ~1 s (benchmarks/notes/cartdouble.md).
   sparse: {inducing_points: 500, threshold: 500}

@@ -1,4 +1,4 @@
-# Experiment (benchmarks): tasks/pendubot.yaml with 500 inducing inputs.
+# Experiment (benchmarks): benchmarks/tasks/pendubot-random1.yaml with 500 inducing inputs.
 # Pendubot swing-up and balancing: torque at the inner joint only, zero-order-hold control.
 # Report: section 3.7.2, Table C.2 (parameters) and Table 3.9 (results: 94 % success, 5.4 % fail).
 # State order [dtheta2, dtheta3, theta2, theta3]; angles anticlockwise from upright.
@@ -49,14 +49,14 @@ model:
   # Experiment: 500 inducing inputs instead of Table C.2's 250. With seed 0's final data (1,020
   # points) the FITC model with 250 inducing inputs predicted state stds 2-5x those of the full
   # GP (which match the simulator's spread), hiding a swing-up the real system nearly achieved
-  # (benchmarks/notes/pendubot.md).
+  # (benchmarks/notes/pendubot-random1.md).
   sparse: {inducing_points: 500, threshold: 500}
 optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
   policy_iterations: 150
   # A second search from a fresh initialisation, in a second thread, until the first predicted
-  # success. Without it seed 0 of tasks/pendubot.yaml stayed for 25 searches in the local
+  # success. Without it seed 0 of benchmarks/tasks/pendubot-random1.yaml stayed for 25 searches in the local
   # optimum that swings the inner link up and lets the outer one spin (predicted A_T 0.874 at
   # every search, the prediction losing the outer angle after ~1.5 s).
   policy_restarts: 1

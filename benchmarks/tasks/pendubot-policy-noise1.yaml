@@ -1,4 +1,4 @@
-# Experiment (benchmarks): tasks/pendubot.yaml with the RBF network's noise std 1 instead of 0.01.
+# Experiment (benchmarks): benchmarks/tasks/pendubot-random1.yaml with the RBF network's noise std 1 instead of 0.01.
 # Pendubot swing-up and balancing: torque at the inner joint only, zero-order-hold control.
 # Report: section 3.7.2, Table C.2 (parameters) and Table 3.9 (results: 94 % success, 5.4 % fail).
 # State order [dtheta2, dtheta3, theta2, theta3]; angles anticlockwise from upright.
@@ -42,7 +42,7 @@ policy:
   # Experiment: footnote 20 samples the policy's log-hyperparameters from N(0, 0.01), i.e.
   # signal and noise std ~1. A noise std of 1 smooths the network (beta = (K + I)^-1 y): does a
   # calmer first policy keep the early trials from spinning the outer link
-  # (benchmarks/notes/pendubot.md)? On seed 0's final model it made no difference (30.9-31.7).
+  # (benchmarks/notes/pendubot-random1.md)? On seed 0's final model it made no difference (30.9-31.7).
   noise_std: 1.0
 random_rollouts:
   # The report does not give the initial experience for the Pendubot: our choice, one rollout of
@@ -57,7 +57,7 @@ optimizer:
   gp_iterations: 300
   policy_iterations: 150
   # A second search from a fresh initialisation, in a second thread, until the first predicted
-  # success. Without it seed 0 of tasks/pendubot.yaml stayed for 25 searches in the local
+  # success. Without it seed 0 of benchmarks/tasks/pendubot-random1.yaml stayed for 25 searches in the local
   # optimum that swings the inner link up and lets the outer one spin (predicted A_T 0.874 at
   # every search, the prediction losing the outer angle after ~1.5 s).
   policy_restarts: 1

@@ -66,7 +66,7 @@ optimizer:
   gp_iterations: 300
   policy_iterations: 150
   # A second search from a fresh initialisation, in a second thread, until the first predicted
-  # success. Without it seed 0 of tasks/pendubot.yaml stayed for 25 searches in the local
+  # success. Without it seed 0 of benchmarks/tasks/pendubot-random1.yaml stayed for 25 searches in the local
   # optimum that swings the inner link up and lets the outer one spin (predicted A_T 0.874 at
   # every search, the prediction losing the outer angle after ~1.5 s).
   policy_restarts: 1

@@ -1,4 +1,4 @@
-# Experiment (benchmarks): tasks/pendubot.yaml with six random initial rollouts (15.3 s) instead of one.
+# Experiment (benchmarks): benchmarks/tasks/pendubot-random1.yaml with six random initial rollouts (15.3 s) instead of one.
 # Pendubot swing-up and balancing: torque at the inner joint only, zero-order-hold control.
 # Report: section 3.7.2, Table C.2 (parameters) and Table 3.9 (results: 94 % success, 5.4 % fail).
 # State order [dtheta2, dtheta3, theta2, theta3]; angles anticlockwise from upright.
@@ -55,7 +55,7 @@ optimizer:
   gp_iterations: 300
   policy_iterations: 150
   # A second search from a fresh initialisation, in a second thread, until the first predicted
-  # success. Without it seed 0 of tasks/pendubot.yaml stayed for 25 searches in the local
+  # success. Without it seed 0 of benchmarks/tasks/pendubot-random1.yaml stayed for 25 searches in the local
   # optimum that swings the inner link up and lets the outer one spin (predicted A_T 0.874 at
   # every search, the prediction losing the outer angle after ~1.5 s).
   policy_restarts: 1
