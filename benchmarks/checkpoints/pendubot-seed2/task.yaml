@@ -1,5 +1,5 @@
-# Task 'pendubot-random6-m500', resolved: every default is written out.
-name: pendubot-random6-m500
+# Task 'pendubot', resolved: every default is written out.
+name: pendubot
 seed: 2
 system: {kind: pendubot, m2: 0.5, m3: 0.5, l2: 0.6, l3: 0.6, g: 9.82, actuated: inner}
 dt: 0.075
@@ -19,7 +19,7 @@ cost:
 horizon: {initial: 2.55, max: 10.05, growth: 1.25, grow_below: 0.2}
 policy: {kind: rbf, basis_functions: 150, signal_std: 1.0, noise_std: 0.01}
 random_rollouts: {count: 6, duration: 2.55}
-policy_searches: 30
+policy_searches: 40
 model:
   learned_state: [dtheta2, dtheta3, theta2, theta3]
   noise_std_floor: 0.0001
