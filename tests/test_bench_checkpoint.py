@@ -79,7 +79,7 @@ def test_without_a_checkpoint_nothing_is_restored(bench, tmp_path: Path) -> None
 
 
 def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path: Path) -> None:
-    from pilco_cli.spec import load_task
+    from pilco_cli.spec import load_task, parse_task
 
     source_path = _unfinished_run(tmp_path / "scratch", rollouts=2)
     with RunDirectory.open(source_path, write=True) as run:
@@ -96,8 +96,8 @@ def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path
         assert len(run.rollouts()) == 2
         assert not run.has_group("evaluation")
         assert run.attributes()["task"] == "cartpole-more"
-        assert load_task_text(run.task_yaml()).policy_searches == more.policy_searches
-        assert load_task_text(run.task_yaml()).seed == 3
+        stored = parse_task(run.task_yaml())
+        assert (stored.policy_searches, stored.seed) == (more.policy_searches, 3)
     with RunDirectory.open(source_path) as run:  # the source run is left as it was
         assert run.has_group("evaluation")
         assert run.attributes()["task"] == "cartpole"
@@ -118,9 +118,3 @@ def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path
         bench.continue_run(run_path.with_name("cartpole-more-seed4"), more, source_task_file, 4)
         is None
     )
-
-
-def load_task_text(text: str):
-    from pilco_cli.spec.loading import parse_task
-
-    return parse_task(text)
