@@ -1,0 +1,107 @@
+"""Diagnostic: is a stored policy search short of iterations, or stuck in a local optimum?
+
+    python benchmarks/diagnose_search.py RUN_DIR SEARCH [--iterations 300] [--restarts 2]
+
+Under the model of one stored policy search (0-based index, as in ``searches/NNN``) it runs the
+policy search again, ``--iterations`` L-BFGS-B iterations each,
+
+- from the search's own result (the warm start the next search would get): does the objective
+  keep falling, or has it settled?
+- from ``--restarts`` fresh initialisations (the task's initial-policy distribution, drawn from
+  ``--seed``): do they find another optimum, lower or not?
+
+For each resulting policy it prints the objective, the predicted V and A_T (expected cost at the
+horizon) and the simulator's V and lowest mean cost over ``--rollouts`` rollouts from p(x0), so a
+better optimum of the model can be told from one that only the model believes in.
+"""
+
+from __future__ import annotations
+
+import argparse
+import time
+
+import numpy as np
+
+
+def main() -> None:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("run_dir")
+    parser.add_argument("search", type=int, help="0-based index of the policy search")
+    parser.add_argument("--iterations", type=int, default=300)
+    parser.add_argument("--restarts", type=int, default=2)
+    parser.add_argument("--seed", type=int, default=0, help="seed of the fresh initialisations")
+    parser.add_argument("--rollouts", type=int, default=300)
+    args = parser.parse_args()
+
+    from pilco_cli.evaluate import incurred_distance_and_cost, run_context
+    from pilco_cli.learn.loop import interact, make_controller
+    from pilco_cli.learn.policy_search import search_policy
+    from pilco_cli.learn.serialize import (
+        dynamics_from_group,
+        dynamics_predictive,
+        measurement_variance,
+        policy_from_group,
+    )
+    from pilco_cli.store import RunDirectory
+
+    run = RunDirectory.open(args.run_dir)
+    context = run_context(run)
+    group = run.read_group(f"searches/{args.search:03d}")
+    horizon = int(group["summary"]["horizon"])
+    model = dynamics_from_group(group["model"])
+    dynamics = dynamics_predictive(model)
+    noise = measurement_variance(model, context.setup.propagated_dim)
+    start_means, start_covs = context.start_components()
+    exploration = float(context.task.cost.exploration)
+    stored = float(group["summary"]["objective"])
+    print(
+        f"search {args.search}: n = {len(model.inputs)}, T = {horizon}, "
+        f"stored objective {stored:.3f}"
+    )
+
+    def describe(name: str, policy, objective: float, seconds: float) -> None:
+        prediction = context.predict(horizon, policy, dynamics, noise)
+        cost = np.asarray(prediction.cost_mean)
+        result = interact(
+            context,
+            make_controller(context, policy),
+            horizon,
+            np.random.default_rng(0),
+            args.rollouts,
+        )
+        _, incurred = incurred_distance_and_cost(context, result)
+        mean_cost = incurred.mean(0)
+        print(
+            f"{name}: objective {objective:.3f} ({seconds:.0f} s); predicted V {cost.sum():.2f}, "
+            f"A_T {cost[-1]:.3f}, lowest {cost.min():.3f} at step {int(cost.argmin())}; "
+            f"simulator V {incurred.sum(1).mean():.2f}, A_T {mean_cost[-1]:.3f}, "
+            f"lowest {mean_cost.min():.3f} at step {int(mean_cost.argmin())}",
+            flush=True,
+        )
+
+    starts = {"warm start": policy_from_group(group["policy"])}
+    rng = np.random.default_rng(args.seed)
+    for index in range(args.restarts):
+        starts[f"fresh start {index}"] = context.initial_policy(rng)
+    for name, start in starts.items():
+        began = time.perf_counter()
+        result = search_policy(
+            context.setup,
+            horizon,
+            exploration,
+            start,
+            context.policy_config,
+            dynamics,
+            start_means,
+            start_covs,
+            max_iterations=args.iterations,
+            measurement_var=noise,
+        )
+        trace = result.trace
+        marks = [trace[min(k, len(trace) - 1)] for k in (0, 49, 149, len(trace) - 1) if len(trace)]
+        print(f"{name}: from {result.initial_objective:.3f}, trace {np.round(marks, 3)}")
+        describe(name, result.policy, result.objective, time.perf_counter() - began)
+
+
+if __name__ == "__main__":
+    main()
