@@ -233,3 +233,21 @@ def test_success_and_failure_of_test_rollouts() -> None:
     # Neither a success distance nor aborts: no success rate to report.
     success, _ = success_and_failure(aborted, final, None, 0.6, aborts=False)
     assert success is None
+
+
+@pytest.mark.parametrize("centre_variance", [None, 0.1])
+def test_initial_rbf_centres_follow_the_tasks_centre_variance(centre_variance) -> None:
+    """Unset, the centres are drawn from the policy input's distribution under p(x0) (cos of a
+    hanging link barely varies); set, from N(that mean, v I) (footnote 20 of section 3.7)."""
+    from pilco_cli.learn.context import build_context
+    from pilco_cli.spec import load_task, task_from_data
+
+    data = load_task(ROOT / "tasks" / "cartdouble.yaml").model_dump(mode="json")
+    data["policy"].update(basis_functions=20_000, centre_variance=centre_variance)
+    context = build_context(task_from_data(data))
+    centres = np.asarray(
+        context.initial_policy().centres
+    )  # [x, dx, dth2, dth3, sin2, sin3, cos2, cos3]
+    np.testing.assert_allclose(centres.mean(axis=0), [0, 0, 0, 0, 0, 0, -1, -1], atol=0.01)
+    expected_cov = np.diag([0.01] * 6 + [5e-5] * 2) if centre_variance is None else 0.1 * np.eye(8)
+    np.testing.assert_allclose(np.cov(centres.T), expected_cov, atol=0.004)

@@ -115,8 +115,10 @@ class LearningContext:
 
     def initial_policy(self, rng: np.random.Generator | None = None):
         """Footnote 20 of section 3.7: linear weights ~ N(0, 0.01); RBF centres from the
-        trig-augmented initial distribution, pseudo-targets ~ N(0, 0.01). Drawn from the run's
-        policy-initialisation stream unless another generator is given (restarts)."""
+        trig-augmented initial distribution, or from N(its mean, v I) with the task's
+        ``policy.centre_variance`` v (the footnote's v = 0.1), pseudo-targets ~ N(0, 0.01). Drawn
+        from the run's policy-initialisation stream unless another generator is given (restarts).
+        """
         from pilco_cli.trig import augment_moments, replace_angles_indices
 
         if rng is None:
@@ -130,6 +132,9 @@ class LearningContext:
         )
         input_mean = np.asarray(mean)[keep]
         input_cov = np.asarray(cov)[np.ix_(keep, keep)]
+        centre_variance = getattr(self.task.policy, "centre_variance", None)
+        if centre_variance is not None:
+            input_cov = centre_variance * np.eye(len(keep))
         f = self.policy_config.action_dim
         if self.task.policy.kind == "linear":
             return init_linear_policy(rng, len(keep), f)

@@ -54,8 +54,9 @@ def init_rbf_policy(
 ) -> RBFPolicy:
     """Random initial RBF policy (report footnote 20).
 
-    The centres are drawn from ``N(input_mean, input_cov)`` (the distribution of the initial policy
-    input; the report uses variance 0.1 around ``x0``), the pseudo-targets from ``N(0, 0.01)``,
+    The centres are drawn from ``N(input_mean, input_cov)`` (the learning context passes the
+    distribution of the policy input under p(x0), or footnote 20's variance 0.1 around its mean
+    when the task sets ``policy.centre_variance``), the pseudo-targets from ``N(0, 0.01)``,
     and the length-scales are ``lengthscales`` (one per input, shared by all actions; default 1).
     """
     input_mean = np.asarray(input_mean, dtype=float)

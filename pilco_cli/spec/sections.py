@@ -187,6 +187,13 @@ class RbfPolicy(SpecModel):
         description="Noise standard deviation sigma_pi of the pseudo-targets, fixed during the "
         "policy search; keeps the network's Gram matrix well conditioned.",
     )
+    centre_variance: PositiveNumber | None = spec_field(
+        None,
+        description="Variance of the isotropic Gaussian around the mean policy input at x0 from "
+        "which the initial centres are drawn (footnote 20 of section 3.7 gives 0.1); unset: the "
+        "distribution of the policy input under p(x0) itself.",
+        unit="policy input unit^2",
+    )
 
     def fixed_settings(self) -> dict[str, float]:
         """Keyword arguments of :class:`pilco_cli.policies.PolicyConfig` besides ``u_max``."""
