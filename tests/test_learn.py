@@ -245,9 +245,8 @@ def test_initial_rbf_centres_follow_the_tasks_centre_variance(centre_variance) -
     data = load_task(ROOT / "tasks" / "cartdouble.yaml").model_dump(mode="json")
     data["policy"].update(basis_functions=20_000, centre_variance=centre_variance)
     context = build_context(task_from_data(data))
-    centres = np.asarray(
-        context.initial_policy().centres
-    )  # [x, dx, dth2, dth3, sin2, sin3, cos2, cos3]
+    # Policy input order: x, dx, dtheta2, dtheta3, sin theta2, sin theta3, cos theta2, cos theta3.
+    centres = np.asarray(context.initial_policy().centres)
     np.testing.assert_allclose(centres.mean(axis=0), [0, 0, 0, 0, 0, 0, -1, -1], atol=0.01)
     expected_cov = np.diag([0.01] * 6 + [5e-5] * 2) if centre_variance is None else 0.1 * np.eye(8)
     np.testing.assert_allclose(np.cov(centres.T), expected_cov, atol=0.004)
