@@ -132,12 +132,11 @@ class LearningContext:
         )
         input_mean = np.asarray(mean)[keep]
         input_cov = np.asarray(cov)[np.ix_(keep, keep)]
-        centre_variance = getattr(self.task.policy, "centre_variance", None)
-        if centre_variance is not None:
-            input_cov = centre_variance * np.eye(len(keep))
         f = self.policy_config.action_dim
         if self.task.policy.kind == "linear":
             return init_linear_policy(rng, len(keep), f)
+        if self.task.policy.centre_variance is not None:
+            input_cov = self.task.policy.centre_variance * np.eye(len(keep))
         return init_rbf_policy(rng, self.task.policy.basis_functions, input_mean, input_cov, f)
 
 
