@@ -125,17 +125,18 @@ class LearningContext:
             rng = stream_rng(self.seed, Stream.POLICY_INIT)
         d = len(self.learned_indices)
         keep = list(replace_angles_indices(d, self.angle_indices))
+        f = self.policy_config.action_dim
+        if self.task.policy.kind == "linear":
+            return init_linear_policy(rng, len(keep), f)
         mean, cov, _ = augment_moments(
             np.asarray(self.initial_mean[:d]),
             np.asarray(self.initial_cov[:d, :d]),
             self.setup.angle_selector[:, :d],
         )
         input_mean = np.asarray(mean)[keep]
-        input_cov = np.asarray(cov)[np.ix_(keep, keep)]
-        f = self.policy_config.action_dim
-        if self.task.policy.kind == "linear":
-            return init_linear_policy(rng, len(keep), f)
-        if self.task.policy.centre_variance is not None:
+        if self.task.policy.centre_variance is None:
+            input_cov = np.asarray(cov)[np.ix_(keep, keep)]
+        else:
             input_cov = self.task.policy.centre_variance * np.eye(len(keep))
         return init_rbf_policy(rng, self.task.policy.basis_functions, input_mean, input_cov, f)
 
