@@ -1,6 +1,7 @@
 """Diagnostic: is a stored policy search short of iterations, or stuck in a local optimum?
 
     python benchmarks/diagnose_search.py RUN_DIR SEARCH [--iterations 300] [--restarts 2]
+        [--target-scale 1]
 
 Under the model of one stored policy search (0-based index, as in ``searches/NNN``) it runs the
 policy search again, ``--iterations`` L-BFGS-B iterations each,
@@ -31,6 +32,13 @@ def main() -> None:
     parser.add_argument("--restarts", type=int, default=2)
     parser.add_argument("--seed", type=int, default=0, help="seed of the fresh initialisations")
     parser.add_argument("--rollouts", type=int, default=300)
+    parser.add_argument(
+        "--target-scale",
+        type=float,
+        default=1.0,
+        help="multiply the fresh starts' pseudo-targets (RBF) or weights (linear) by this: more "
+        "varied initial policies than footnote 20's N(0, 0.01)",
+    )
     args = parser.parse_args()
 
     from pilco_cli.evaluate import incurred_distance_and_cost, run_context
@@ -82,7 +90,11 @@ def main() -> None:
     starts = {"warm start": policy_from_group(group["policy"])}
     rng = np.random.default_rng(args.seed)
     for index in range(args.restarts):
-        starts[f"fresh start {index}"] = context.initial_policy(rng)
+        fresh = context.initial_policy(rng)
+        if args.target_scale != 1.0:
+            field = "pseudo_targets" if hasattr(fresh, "pseudo_targets") else "weights"
+            fresh = fresh._replace(**{field: getattr(fresh, field) * args.target_scale})
+        starts[f"fresh start {index}"] = fresh
     for name, start in starts.items():
         began = time.perf_counter()
         result = search_policy(

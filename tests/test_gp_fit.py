@@ -155,6 +155,27 @@ def test_warm_start_reaches_the_same_optimum_quickly(calibration_data):
     assert np.all(objective <= cold.fit_info.nlml + cold.fit_info.penalty + 1e-6)
 
 
+def test_all_noise_warm_start_is_refitted_from_the_data(calibration_data):
+    # Length-scales far below the inputs' spacing make K diagonal: the fit calls every target
+    # noise, and their gradients vanish, so a warm start there cannot leave.
+    inputs, targets, cold = calibration_data
+    target_std = targets.std(axis=0)
+    all_noise = gp.GPHyperparameters(
+        log_lengthscales=np.log(1e-3 * np.tile(inputs.std(axis=0), (2, 1))),
+        log_signal_std=np.log(1e-2 * target_std),
+        log_noise_std=np.log(target_std),
+    )
+    kept = gp.fit(inputs, targets, init=all_noise, min_warm_signal_to_noise=0.0)
+    hyper = kept.hyperparameters
+    assert np.all(hyper.log_signal_std < hyper.log_noise_std) and kept.fit_info.cold_refits == ()
+    refitted = gp.fit(inputs, targets, init=all_noise)
+    assert refitted.fit_info.cold_refits == (0, 1)
+    assert np.all(refitted.fit_info.nlml < kept.fit_info.nlml - 100.0)
+    np.testing.assert_allclose(refitted.fit_info.nlml, cold.fit_info.nlml, atol=1e-3)
+    # A healthy warm start is not refitted.
+    assert gp.fit(inputs, targets, init=cold.hyperparameters).fit_info.cold_refits == ()
+
+
 def test_barrier_keeps_signal_to_noise_and_lengthscales_bounded():
     # Noise-free targets that ignore inputs 2 and 3: unpenalized ML-II drives the noise to the
     # floor and their length-scales to infinity.

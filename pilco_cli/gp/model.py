@@ -46,6 +46,8 @@ class FitInfo:
     barrier penalty, which is reported separately as ``penalty``). ``max_jitter`` is the largest
     diagonal jitter any likelihood evaluation needed and ``jitter_retries`` how many evaluations
     had to be retried with more jitter (0 when every Cholesky factorization succeeded at once).
+    ``cold_refits``: the warm-started outputs whose all-noise fit was tried again from the
+    data-driven start (:func:`pilco_cli.gp.fit`).
     """
 
     nlml: np.ndarray
@@ -58,6 +60,7 @@ class FitInfo:
     jitter_retries: np.ndarray
     warm_started: bool
     restarts: int
+    cold_refits: tuple[int, ...] = ()  # warm-started outputs fitted again from the data
 
 
 class PredictiveGP(NamedTuple):

@@ -195,6 +195,7 @@ def fit(
     max_lengthscale_ratio: float = 100.0,
     restarts: int = 0,
     threads: int = 2,
+    min_warm_signal_to_noise: float = 1.0,
 ) -> GPModel:
     """ML-II fit (eq. 2.9) of E independent SE-ARD GPs with zero prior mean, then conditioning.
 
@@ -203,11 +204,17 @@ def fit(
     the start is data-driven: ell_i = std of input i, alpha = std of the targets, sigma_eps =
     alpha / 10. ``restarts`` extra starts per output are drawn around that start (log-space
     normal, standard deviation 0.5) from ``numpy.random.default_rng(seed)``; the best objective
-    wins. The noise standard deviation is bounded below by ``noise_floor``; a barrier (see
-    :func:`barrier_penalty`) keeps alpha / sigma_eps below about ``max_signal_to_noise`` and every
-    ell_i below about ``max_lengthscale_ratio`` times the input's std. A Cholesky factorization
-    that fails is retried with more jitter, recorded in ``model.fit_info``. Returns a
-    :class:`GPModel`; duplicated points, constant targets or very few points do not raise.
+    wins. A warm-started output that ends with alpha / sigma_eps below
+    ``min_warm_signal_to_noise`` (the GP calls most of the targets' variance noise) is fitted again
+    from the data-driven start and the lower objective kept: a warm start can carry such an
+    all-noise optimum, once a new trial's data made it the nearest, through every later fit
+    (benchmarks/notes/pendubot-two-actuators.md). The refitted outputs are listed in
+    ``model.fit_info.cold_refits``. The noise standard deviation is bounded below by
+    ``noise_floor``; a barrier (see :func:`barrier_penalty`) keeps alpha / sigma_eps below about
+    ``max_signal_to_noise`` and every ell_i below about ``max_lengthscale_ratio`` times the
+    input's std. A Cholesky factorization that fails is retried with more jitter, recorded in
+    ``model.fit_info``. Returns a :class:`GPModel`; duplicated points, constant targets or very
+    few points do not raise.
     """
     inputs, targets = check_data(inputs, targets)
     num_inputs = inputs.shape[1]
@@ -218,13 +225,14 @@ def fit(
     log_input_std = np.log(input_std)
     log_noise_floor = np.log(noise_floor)
 
+    log_signal = np.log(target_scale)
+    data_driven = GPHyperparameters(
+        log_lengthscales=np.tile(log_input_std, (num_targets, 1)),
+        log_signal_std=log_signal,
+        log_noise_std=np.maximum(log_signal - np.log(10.0), log_noise_floor + 1e-3),
+    )
     if init is None:
-        log_signal = np.log(target_scale)
-        init = GPHyperparameters(
-            log_lengthscales=np.tile(log_input_std, (num_targets, 1)),
-            log_signal_std=log_signal,
-            log_noise_std=np.maximum(log_signal - np.log(10.0), log_noise_floor + 1e-3),
-        )
+        init = data_driven
         warm = False
     else:
         warm = True
@@ -277,6 +285,23 @@ def fit(
             )
         )
 
+    cold_refits = []
+    if warm:
+        for target, result in enumerate(results):
+            signal_to_noise = np.exp(result.params[num_inputs] - result.params[num_inputs + 1])
+            if signal_to_noise >= min_warm_signal_to_noise:
+                continue
+            cold_start = np.concatenate(
+                [
+                    data_driven.log_lengthscales[target],
+                    [data_driven.log_signal_std[target], data_driven.log_noise_std[target]],
+                ]
+            )
+            cold = _minimize_output(problems[target], [cold_start], max_iterations)
+            cold_refits.append(target)
+            if cold.objective < result.objective:
+                results[target] = cold
+
     params = np.stack([result.params for result in results])
     hyper = GPHyperparameters(
         log_lengthscales=params[:, :num_inputs],
@@ -294,5 +319,6 @@ def fit(
         jitter_retries=np.array([result.jitter_retries for result in results]),
         warm_started=warm,
         restarts=restarts,
+        cold_refits=tuple(cold_refits),
     )
     return build_model(inputs, targets, hyper, fit_info=info)
