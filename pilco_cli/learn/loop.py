@@ -241,6 +241,7 @@ def _one_search(
         **task.model.fit_options(),
         max_iterations=task.optimizer.gp_iterations,
     )
+    cold_refits = np.asarray(model.fit_info.cold_refits, dtype=np.int64)
     sparse = task.model.sparse
     if len(inputs) > max(sparse.threshold, sparse.inducing_points):
         # Section 3.8.1: the full GP's hyperparameters, inducing inputs optimised (Algorithm 5),
@@ -313,7 +314,7 @@ def _one_search(
         f"searches/{search:03d}",
         {
             "summary": summary,
-            "model": model_group(model),
+            "model": {**model_group(model), "cold_refits": cold_refits},
             "policy": policy_group(policy),
             "prediction": {
                 "state_mean": np.asarray(prediction.state_mean),

@@ -57,7 +57,6 @@ def model_group(model: gp.GPModel | gp.SparseGPModel) -> dict[str, Any]:
         group["nlml"] = np.asarray(model.fit_info.nlml)
         group["iterations"] = np.asarray(model.fit_info.iterations)
         group["jitter_retries"] = np.asarray(model.fit_info.jitter_retries)
-        group["cold_refits"] = np.asarray(model.fit_info.cold_refits, dtype=np.int64)
     return group
 
 
