@@ -174,6 +174,12 @@ def _minimize_output(
     return best
 
 
+def _output_params(hyper: GPHyperparameters, target: int) -> np.ndarray:
+    """One output's ``[log ell_1..D, log alpha, log sigma_eps]``, the vector L-BFGS-B optimises."""
+    scales = [hyper.log_signal_std[target], hyper.log_noise_std[target]]
+    return np.concatenate([hyper.log_lengthscales[target], scales])
+
+
 def _reference_scales(inputs: np.ndarray, targets: np.ndarray, noise_floor: float):
     input_std = inputs.std(axis=0)
     input_std = np.where(input_std > 1e-12 * (1.0 + np.abs(inputs).max(axis=0)), input_std, 1.0)
@@ -261,12 +267,7 @@ def fit(
                 bounds=bounds,
             )
         )
-        first = np.concatenate(
-            [
-                init.log_lengthscales[target],
-                [init.log_signal_std[target], init.log_noise_std[target]],
-            ]
-        )
+        first = _output_params(init, target)
         extra = [first + 0.5 * rng.standard_normal(first.shape) for _ in range(restarts)]
         starts.append([first, *extra])
 
@@ -291,12 +292,7 @@ def fit(
             signal_to_noise = np.exp(result.params[num_inputs] - result.params[num_inputs + 1])
             if signal_to_noise >= min_warm_signal_to_noise:
                 continue
-            cold_start = np.concatenate(
-                [
-                    data_driven.log_lengthscales[target],
-                    [data_driven.log_signal_std[target], data_driven.log_noise_std[target]],
-                ]
-            )
+            cold_start = _output_params(data_driven, target)
             cold = _minimize_output(problems[target], [cold_start], max_iterations)
             cold_refits.append(target)
             if cold.objective < result.objective:
