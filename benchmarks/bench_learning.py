@@ -77,6 +77,7 @@ def train_and_evaluate(
             run_path, runs_root=SCRATCH, task_name=task.name, task_yaml=dump_task(task), seed=seed
         )
     with run:
+        software = run.attributes().get("software")
         context = run_context(run)
         began = time.perf_counter()
 
@@ -114,6 +115,8 @@ def train_and_evaluate(
         **({"continued_from": continued_from} if continued_from else {}),
         "evaluate_wall_s": evaluate_seconds,
         **stages,
+        # The versions the run was created with (absent for runs created before they were stored).
+        **({"software": software} if software else {}),
     }
 
 

@@ -9,7 +9,9 @@ A run directory ``runs/<task-name>-<UTC stamp>/`` (or a path the user gives) hol
 Layout of ``run.h5`` (``layout_version`` 1):
 
 - root attributes ``pilco_version`` (str), ``task`` (str), ``seed`` (int), ``created`` (UTC ISO
-  8601, e.g. ``2025-01-31T12:00:00Z``), ``layout_version`` (int);
+  8601, e.g. ``2025-01-31T12:00:00Z``), ``layout_version`` (int), and ``software`` (str, the
+  Python and numerical library versions the run was created with, see :func:`software_versions`;
+  absent in runs made before it was recorded);
 - ``/rollouts/NNN/`` (NNN = 000, 001, ...), one group per interaction with the system, in order:
   datasets ``states`` (steps+1, D) true noise-free states in the system's own coordinates (angles
   unwrapped), ``observed`` (steps+1, D) as measured, ``actions`` (steps, F) as applied; attributes
@@ -39,7 +41,9 @@ from __future__ import annotations
 
 import contextlib
 import fcntl
+import importlib.metadata
 import os
+import platform
 import re
 import shutil
 import time
@@ -87,6 +91,24 @@ class StoredRollout(NamedTuple):
     policy_search: int
     dt: float
     aborted: bool
+
+
+SOFTWARE_PACKAGES = ("numpy", "scipy", "jax", "jaxlib", "h5py")
+
+
+def software_versions() -> str:
+    """Python's and the numerical libraries' versions, e.g. ``python 3.11.9, numpy 2.4.6, ...``.
+
+    Runs are reproducible bit for bit only with the same versions: a different BLAS or XLA
+    changes the last digits of a fit, and the policy search amplifies them over the searches.
+    """
+    parts = [f"python {platform.python_version()}"]
+    for package in SOFTWARE_PACKAGES:
+        try:
+            parts.append(f"{package} {importlib.metadata.version(package)}")
+        except importlib.metadata.PackageNotFoundError:
+            parts.append(f"{package} absent")
+    return ", ".join(parts)
 
 
 def group_name(index: int) -> str:
@@ -143,6 +165,7 @@ class RunDirectory:
                 handle.attrs["seed"] = int(seed)
                 handle.attrs["created"] = now.strftime("%Y-%m-%dT%H:%M:%SZ")
                 handle.attrs["layout_version"] = LAYOUT_VERSION
+                handle.attrs["software"] = software_versions()
                 handle.create_group("rollouts")
                 handle.create_group("searches")
             _fsync_path(staging / RUN_FILE)

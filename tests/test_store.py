@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from pilco_cli import __version__
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.store import RunDirectory, group_name
+from pilco_cli.store import RunDirectory, group_name, software_versions
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TASK_YAML = "name: cartpole\nsystem:\n  kind: cartpole\n# comment kept verbatim\r\n"
@@ -136,7 +136,14 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
     record = rollout(steps=5, kind="policy", policy_search=0, dt=0.025, aborted=True)
     assert run.append_rollout(**record) == 0
     with h5py.File(run.path / "run.h5", "r") as handle:
-        assert set(handle.attrs) == {"pilco_version", "task", "seed", "created", "layout_version"}
+        assert set(handle.attrs) == {
+            "pilco_version",
+            "task",
+            "seed",
+            "created",
+            "layout_version",
+            "software",
+        }
         assert handle.attrs["pilco_version"] == __version__
         assert handle.attrs["task"] == "cartpole" and handle.attrs["seed"] == 7
         created = datetime.strptime(handle.attrs["created"], "%Y-%m-%dT%H:%M:%SZ")
@@ -165,7 +172,10 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
         "seed": 7,
         "created": run.attributes()["created"],
         "layout_version": 1,
+        "software": software_versions(),
     }
+    assert run.attributes()["software"].startswith("python 3.")
+    assert "jax " in run.attributes()["software"]
 
 
 def test_rollouts_come_back_in_order_with_their_attributes(tmp_path):
