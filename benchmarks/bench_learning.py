@@ -77,7 +77,12 @@ def train_and_evaluate(
             run_path, runs_root=SCRATCH, task_name=task.name, task_yaml=dump_task(task), seed=seed
         )
     with run:
-        software = run.attributes().get("software")
+        stored = run.attributes()
+        created_with = {
+            name: convert(stored[name])
+            for name, convert in (("software", str), ("cpus", int))
+            if name in stored
+        }
         context = run_context(run)
         began = time.perf_counter()
 
@@ -115,8 +120,8 @@ def train_and_evaluate(
         **({"continued_from": continued_from} if continued_from else {}),
         "evaluate_wall_s": evaluate_seconds,
         **stages,
-        # The versions the run was created with (absent for runs created before they were stored).
-        **({"software": software} if software else {}),
+        # Versions and CPUs the run was created with (absent in runs older than the record).
+        **created_with,
     }
 
 

@@ -9,9 +9,11 @@ A run directory ``runs/<task-name>-<UTC stamp>/`` (or a path the user gives) hol
 Layout of ``run.h5`` (``layout_version`` 1):
 
 - root attributes ``pilco_version`` (str), ``task`` (str), ``seed`` (int), ``created`` (UTC ISO
-  8601, e.g. ``2025-01-31T12:00:00Z``), ``layout_version`` (int), and ``software`` (str, the
-  Python and numerical library versions the run was created with, see :func:`software_versions`;
-  absent in runs made before it was recorded);
+  8601, e.g. ``2025-01-31T12:00:00Z``), ``layout_version`` (int), ``software`` (str, the
+  Python and numerical library versions the run was created with, see :func:`software_versions`)
+  and ``cpus`` (int, the CPUs the creating process could use: XLA sizes its thread pool by them,
+  which changes the last digits of the policy search); the last two are absent in runs made
+  before they were recorded;
 - ``/rollouts/NNN/`` (NNN = 000, 001, ...), one group per interaction with the system, in order:
   datasets ``states`` (steps+1, D) true noise-free states in the system's own coordinates (angles
   unwrapped), ``observed`` (steps+1, D) as measured, ``actions`` (steps, F) as applied; attributes
@@ -111,6 +113,14 @@ def software_versions() -> str:
     return ", ".join(parts)
 
 
+def usable_cpus() -> int:
+    """The number of CPUs this process may run on (its affinity mask, else the machine's)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
+
+
 def group_name(index: int) -> str:
     """The name of the ``index``-th rollout or search group: zero-padded to 3 digits."""
     return f"{index:03d}"
@@ -166,6 +176,7 @@ class RunDirectory:
                 handle.attrs["created"] = now.strftime("%Y-%m-%dT%H:%M:%SZ")
                 handle.attrs["layout_version"] = LAYOUT_VERSION
                 handle.attrs["software"] = software_versions()
+                handle.attrs["cpus"] = usable_cpus()
                 handle.create_group("rollouts")
                 handle.create_group("searches")
             _fsync_path(staging / RUN_FILE)

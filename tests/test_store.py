@@ -20,7 +20,7 @@ from hypothesis import strategies as st
 
 from pilco_cli import __version__
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.store import RunDirectory, group_name, software_versions
+from pilco_cli.store import RunDirectory, group_name, software_versions, usable_cpus
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TASK_YAML = "name: cartpole\nsystem:\n  kind: cartpole\n# comment kept verbatim\r\n"
@@ -143,6 +143,7 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
             "created",
             "layout_version",
             "software",
+            "cpus",
         }
         assert handle.attrs["pilco_version"] == __version__
         assert handle.attrs["task"] == "cartpole" and handle.attrs["seed"] == 7
@@ -173,6 +174,7 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
         "created": run.attributes()["created"],
         "layout_version": 1,
         "software": software_versions(),
+        "cpus": usable_cpus(),
     }
     assert run.attributes()["software"].startswith("python 3.")
     assert "jax " in run.attributes()["software"]
