@@ -11,9 +11,9 @@ Layout of ``run.h5`` (``layout_version`` 1):
 - root attributes ``pilco_version`` (str), ``task`` (str), ``seed`` (int), ``created`` (UTC ISO
   8601, e.g. ``2025-01-31T12:00:00Z``), ``layout_version`` (int), ``software`` (str, the
   Python and numerical library versions the run was created with, see :func:`software_versions`)
-  and ``cpus`` (int, the CPUs the creating process could use: XLA sizes its thread pool by them,
-  which changes the last digits of the policy search); the last two are absent in runs made
-  before they were recorded;
+  and ``cpus`` (int, the CPUs the creating process could use: XLA and OpenBLAS size their thread
+  pools by them, which changes the last digits of the policy search); the last two are absent in
+  runs made before they were recorded;
 - ``/rollouts/NNN/`` (NNN = 000, 001, ...), one group per interaction with the system, in order:
   datasets ``states`` (steps+1, D) true noise-free states in the system's own coordinates (angles
   unwrapped), ``observed`` (steps+1, D) as measured, ``actions`` (steps, F) as applied; attributes
