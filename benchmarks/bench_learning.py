@@ -77,12 +77,8 @@ def train_and_evaluate(
             run_path, runs_root=SCRATCH, task_name=task.name, task_yaml=dump_task(task), seed=seed
         )
     with run:
-        stored = run.attributes()
-        created_with = {
-            name: convert(stored[name])
-            for name, convert in (("software", str), ("cpus", int))
-            if name in stored
-        }
+        stored = run.attributes()  # already Python values (pilco_cli.h5tree.attributes_of)
+        created_with = {name: stored[name] for name in ("software", "cpus") if name in stored}
         context = run_context(run)
         began = time.perf_counter()
 
