@@ -1,7 +1,7 @@
 """Diagnostic: is a stored policy search short of iterations, or stuck in a local optimum?
 
     python benchmarks/diagnose_search.py RUN_DIR SEARCH [--iterations 300] [--restarts 2]
-        [--target-scale 1]
+        [--target-scale 1] [--warm-lengthscales L1 ... LD]
 
 Under the model of one stored policy search (0-based index, as in ``searches/NNN``) it runs the
 policy search again, ``--iterations`` L-BFGS-B iterations each,
@@ -38,6 +38,18 @@ def main() -> None:
         default=1.0,
         help="multiply the fresh starts' pseudo-targets (RBF) or weights (linear) by this: more "
         "varied initial policies than footnote 20's N(0, 0.01)",
+    )
+    parser.add_argument(
+        "--warm-lengthscales",
+        type=float,
+        nargs="*",
+        default=None,
+        help="also search from the stored policy with its length-scales replaced by these (one "
+        "per policy input; 0 keeps the stored one): can a warm start that has learned to ignore "
+        "an input (length-scale >> its range) use it again?",
+    )
+    parser.add_argument(
+        "--no-warm", action="store_true", help="skip the search from the stored policy as it is"
     )
     args = parser.parse_args()
 
@@ -88,6 +100,17 @@ def main() -> None:
         )
 
     starts = {"warm start": policy_from_group(group["policy"])}
+    if args.warm_lengthscales:
+        warm = starts["warm start"]
+        stored_log = np.asarray(warm.log_lengthscales)
+        wanted = np.asarray(args.warm_lengthscales, dtype=float)
+        if wanted.shape != stored_log.shape[-1:]:
+            raise SystemExit(f"--warm-lengthscales: expected {stored_log.shape[-1]} values")
+        reset = np.where(wanted > 0, np.log(np.where(wanted > 0, wanted, 1.0)), stored_log)
+        starts["warm start, length-scales reset"] = warm._replace(log_lengthscales=reset)
+        print(f"reset length-scales: {np.round(np.exp(reset), 2)}")
+    if args.no_warm:
+        del starts["warm start"]
     rng = np.random.default_rng(args.seed)
     for index in range(args.restarts):
         fresh = context.initial_policy(rng)
