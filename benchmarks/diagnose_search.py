@@ -1,7 +1,7 @@
 """Diagnostic: is a stored policy search short of iterations, or stuck in a local optimum?
 
     python benchmarks/diagnose_search.py RUN_DIR SEARCH [--iterations 300] [--restarts 2]
-        [--target-scale 1] [--warm-lengthscales L1 ... LD]
+        [--target-scale 1] [--warm-lengthscales L1 ... LD] [--no-warm]
 
 Under the model of one stored policy search (0-based index, as in ``searches/NNN``) it runs the
 policy search again, ``--iterations`` L-BFGS-B iterations each,
