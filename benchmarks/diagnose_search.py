@@ -52,6 +52,8 @@ def main() -> None:
         "--no-warm", action="store_true", help="skip the search from the stored policy as it is"
     )
     args = parser.parse_args()
+    if args.no_warm and not args.warm_lengthscales and args.restarts == 0:
+        parser.error("--no-warm leaves nothing to search: add --warm-lengthscales or --restarts")
 
     from pilco_cli.evaluate import incurred_distance_and_cost, run_context
     from pilco_cli.learn.loop import interact, make_controller
@@ -102,6 +104,8 @@ def main() -> None:
     starts = {"warm start": policy_from_group(group["policy"])}
     if args.warm_lengthscales:
         warm = starts["warm start"]
+        if not hasattr(warm, "log_lengthscales"):
+            raise SystemExit(f"--warm-lengthscales: a {type(warm).__name__} has no length-scales")
         stored_log = np.asarray(warm.log_lengthscales)
         wanted = np.asarray(args.warm_lengthscales, dtype=float)
         if wanted.shape != stored_log.shape[-1:]:
