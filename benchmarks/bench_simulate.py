@@ -18,7 +18,6 @@ from __future__ import annotations
 
 import dataclasses
 import os
-import platform
 import time
 import warnings
 from pathlib import Path
@@ -27,6 +26,7 @@ import numpy as np
 from scipy.integrate import solve_ivp
 
 from pilco_cli.layouts import SYSTEM_KINDS
+from pilco_cli.store import software_versions
 from pilco_cli.systems import get_system, simulate, step
 from pilco_cli.systems.integrate import substep_count
 
@@ -138,8 +138,7 @@ def main() -> None:
         "# Simulator benchmark (`benchmarks/bench_simulate.py`)",
         "",
         f"Machine: {os.cpu_count()} cores, load average at start "
-        f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}; Python {platform.python_version()}, "
-        f"NumPy {np.__version__}.",
+        f"{' '.join(f'{v:.2f}' for v in os.getloadavg())}; {software_versions()}.",
         "",
         "Integrator: Butcher's 7-stage 6th-order Runge-Kutta, fixed substeps of at most "
         "`max_substep` per control interval:",
