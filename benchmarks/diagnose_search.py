@@ -105,11 +105,11 @@ def main() -> None:
     if args.warm_lengthscales:
         warm = starts["warm start"]
         if not hasattr(warm, "log_lengthscales"):
-            raise SystemExit(f"--warm-lengthscales: a {type(warm).__name__} has no length-scales")
+            parser.error(f"--warm-lengthscales: a {type(warm).__name__} has no length-scales")
         stored_log = np.asarray(warm.log_lengthscales)
         wanted = np.asarray(args.warm_lengthscales, dtype=float)
         if wanted.shape != stored_log.shape[-1:]:
-            raise SystemExit(f"--warm-lengthscales: expected {stored_log.shape[-1]} values")
+            parser.error(f"--warm-lengthscales: expected {stored_log.shape[-1]} values")
         reset = np.where(wanted > 0, np.log(np.where(wanted > 0, wanted, 1.0)), stored_log)
         starts["warm start, length-scales reset"] = warm._replace(log_lengthscales=reset)
         print(f"reset length-scales: {np.round(np.exp(reset), 2)}")
