@@ -2,6 +2,16 @@
 # Report: section 3.7.3, Table C.3 (parameters) and Table 3.11 (results: 99.1 % success,
 # 0.9 % failures).
 # State order [x, dx, dtheta2, dtheta3, theta2, theta3]; angles anticlockwise from upright.
+# Three settings depart from Table C.3 or fill what it leaves open, each below where it is set:
+# six random rollouts (not given), 500 inducing inputs (300) and three fresh policy restarts per
+# search until the first predicted success (not given); the RBF centres are drawn with footnote
+# 20's variance 0.1. With Table C.3's values and one random rollout
+# (benchmarks/tasks/cartdouble-random1.yaml) all 25 searches kept a whip that throws the links
+# past the upright (0 % success, benchmarks/results/cartdouble-random1.md); with the other two
+# settings and footnote 20's centres but no restarts the whip stayed too
+# (benchmarks/results/cartdouble-random6-m500-centres.md).
+# Differs from benchmarks/tasks/cartdouble-random6-m500-centres-restarts3.yaml only in its name:
+# its seeds go on from that task's runs (bench_learning.py --continue-from).
 name: cartdouble
 seed: 0
 system:
@@ -40,20 +50,28 @@ horizon:
 policy:
   kind: rbf
   basis_functions: 200  # Table C.3
+  centre_variance: 0.1  # footnote 20 of section 3.7
 random_rollouts:
-  count: 1         # not given: our choice, one rollout of T_init as for the cart-pole
+  # Not given: six rollouts of T_init (18 s, 240 points), as benchmarks/tasks/pendubot-random6.yaml
+  # (where six instead of one let the searches leave the spinning optimum).
+  count: 6
   duration: 3.0
 policy_searches: 25  # PS (Table C.3)
 model:
-  # Table C.3: 300 inducing points. Section 3.8.1 switches to the sparse GP above 250 points,
-  # which would give more inducing points than data between 251 and 300 points: our threshold is
-  # 300 instead.
-  sparse: {inducing_points: 300, threshold: 300}
+  # Table C.3 gives 300. On the Pendubot 250 inducing inputs inflated the predicted spread
+  # (benchmarks/notes/pendubot-random1.md: state std at step 15 3-5 times the full GP's) and kept the
+  # horizon from growing; the cart-double's predictions lose the angles at 0.8 s while its trials
+  # reach the target at ~1 s (benchmarks/notes/cartdouble-random1.md).
+  sparse: {inducing_points: 500, threshold: 500}
 optimizer:
   # Not given by the report: our choices.
   gp_iterations: 300
   policy_iterations: 150
-  policy_restarts: 0
+  # Under the first model 6 of 8 fresh starts end in the whip, one in a slower swing-up with a
+  # lower objective (benchmarks/notes/cartdouble-random1.md, session 16): with three restarts
+  # per search seed 0 left the whip at search 7 and predicted success at search 11. The
+  # searches run two starts at a time in two threads.
+  policy_restarts: 3
 evaluation:
   rollouts: 1000
   # Section 3.7.3: "1,000 controlled trajectories of 20 s length each"; 20 s is 266.7 steps of

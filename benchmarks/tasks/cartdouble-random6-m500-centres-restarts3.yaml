@@ -1,6 +1,8 @@
+# The shipped tasks/cartdouble.yaml since session 18 differs from this task only in its name and
+# goes on from its runs.
 # Experiment (benchmarks): benchmarks/tasks/cartdouble-random6-m500-centres.yaml with three fresh
 # policy restarts per search (until a search first predicts success). That task's seed 0 kept the
-# whip of its first search for all 25 (benchmarks/notes/cartdouble.md, session 16). Under its
+# whip of its first search for all 25 (benchmarks/notes/cartdouble-random1.md, session 16). Under its
 # first model, 8 fresh starts of 150 iterations (benchmarks/diagnose_search.py, seeds 0 and 1)
 # end at 36.08-36.53, six of them in the same whip (lowest predicted cost 0.73-0.78 at step 11-12),
 # but one at 35.29 (below the search's own 36.33), lowest 0.36 at step 19 (simulated: 0.21 at
@@ -64,7 +66,7 @@ model:
   # Table C.3 gives 300. On the Pendubot 250 inducing inputs inflated the predicted spread
   # (benchmarks/notes/pendubot-random1.md: state std at step 15 3-5 times the full GP's) and kept the
   # horizon from growing; the cart-double's predictions lose the angles at 0.8 s while its trials
-  # reach the target at ~1 s (benchmarks/notes/cartdouble.md).
+  # reach the target at ~1 s (benchmarks/notes/cartdouble-random1.md).
   sparse: {inducing_points: 500, threshold: 500}
 optimizer:
   # Not given by the report: our choices.

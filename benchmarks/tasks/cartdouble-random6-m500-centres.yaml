@@ -55,7 +55,7 @@ model:
   # Table C.3 gives 300. On the Pendubot 250 inducing inputs inflated the predicted spread
   # (benchmarks/notes/pendubot-random1.md: state std at step 15 3-5 times the full GP's) and kept the
   # horizon from growing; the cart-double's predictions lose the angles at 0.8 s while its trials
-  # reach the target at ~1 s (benchmarks/notes/cartdouble.md).
+  # reach the target at ~1 s (benchmarks/notes/cartdouble-random1.md).
   sparse: {inducing_points: 500, threshold: 500}
 optimizer:
   # Not given by the report: our choices.

@@ -1,4 +1,4 @@
-# Experiment (benchmarks): tasks/cartdouble.yaml with six random initial rollouts (18 s) instead of one
+# Experiment (benchmarks): benchmarks/tasks/cartdouble-random1.yaml (Table C.3) with six random initial rollouts (18 s) instead of one
 # and a sparse GP of 500 inducing inputs (full GP up to 500 points) instead of 300, the two changes
 # that took the Pendubot out of its whip (benchmarks/notes/pendubot-random6-m500.md).
 # Cart-double pendulum swing-up and balancing with zero-order-hold control.
@@ -53,7 +53,7 @@ model:
   # Table C.3 gives 300. On the Pendubot 250 inducing inputs inflated the predicted spread
   # (benchmarks/notes/pendubot-random1.md: state std at step 15 3-5 times the full GP's) and kept the
   # horizon from growing; the cart-double's predictions lose the angles at 0.8 s while its trials
-  # reach the target at ~1 s (benchmarks/notes/cartdouble.md).
+  # reach the target at ~1 s (benchmarks/notes/cartdouble-random1.md).
   sparse: {inducing_points: 500, threshold: 500}
 optimizer:
   # Not given by the report: our choices.

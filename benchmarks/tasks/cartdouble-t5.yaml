@@ -1,7 +1,7 @@
-# Experiment (benchmarks): tasks/cartdouble.yaml with
+# Experiment (benchmarks): benchmarks/tasks/cartdouble-random1.yaml (Table C.3) with
 # - an initial prediction horizon of 5.025 s (67 steps) instead of Table C.3's T_init = 3 s: at 3 s a
 #   swing-up that arrives at 2-2.8 s (Fig. 3.30) earns no more than the whip the searches settle
-#   in (tip past the target at 1.0-1.2 s, benchmarks/notes/cartdouble.md); with 5 s a catch held
+#   in (tip past the target at 1.0-1.2 s, benchmarks/notes/cartdouble-random1.md); with 5 s a catch held
 #   for 2-3 s is worth 25-40 steps of low cost. (PILCO's later MATLAB release learns the
 #   cart-double with a fixed 5 s horizon.)
 # - the initial RBF centres drawn with footnote 20's variance 0.1 (policy.centre_variance);
