@@ -1,4 +1,5 @@
-# Experiment (benchmarks): benchmarks/tasks/cartdouble-random1.yaml (Table C.3) with six random initial rollouts (18 s) instead of one
+# Experiment (benchmarks): benchmarks/tasks/cartdouble-random1.yaml (Table C.3) with six random
+# initial rollouts (18 s) instead of one
 # and a sparse GP of 500 inducing inputs (full GP up to 500 points) instead of 300, the two changes
 # that took the Pendubot out of its whip (benchmarks/notes/pendubot-random6-m500.md).
 # Cart-double pendulum swing-up and balancing with zero-order-hold control.

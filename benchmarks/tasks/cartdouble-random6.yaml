@@ -1,4 +1,5 @@
-# Experiment (benchmarks): benchmarks/tasks/cartdouble-random1.yaml (Table C.3) with six random initial rollouts (18 s) instead of one.
+# Experiment (benchmarks): benchmarks/tasks/cartdouble-random1.yaml (Table C.3) with six random
+# initial rollouts (18 s) instead of one.
 # Cart-double pendulum swing-up and balancing with zero-order-hold control.
 # Report: section 3.7.3, Table C.3 (parameters) and Table 3.11 (results: 99.1 % success,
 # 0.9 % failures).
