@@ -225,7 +225,21 @@ def train(
         stop_requested.append(signum)
         raise KeyboardInterrupt
 
+    # A KeyboardInterrupt raised while Python runs a garbage-collector callback or a finaliser
+    # is handed to sys.unraisablehook and lost: it is silenced here, and the next progress
+    # event raises it again.
+    def silence_lost_interrupt(unraisable) -> None:
+        if not (stop_requested and isinstance(unraisable.exc_value, KeyboardInterrupt)):
+            previous_unraisable_hook(unraisable)
+
+    def show_or_stop(kind: str, data: dict) -> None:
+        if stop_requested:
+            raise KeyboardInterrupt
+        display(kind, data)
+
     previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    previous_unraisable_hook = sys.unraisablehook
+    sys.unraisablehook = silence_lost_interrupt
     try:
         with run:
             context = run_context(run)
@@ -234,7 +248,9 @@ def train(
             )
             display.preload(run)
             with display:
-                train_loop(context, run, on_event=display)
+                train_loop(context, run, on_event=show_or_stop)
+            if stop_requested:
+                raise KeyboardInterrupt
     except BaseException:
         # The interrupt may surface as another exception from inside a library call (an
         # optimiser or a compiled computation); what is complete is stored either way.
@@ -248,6 +264,7 @@ def train(
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
+        sys.unraisablehook = previous_unraisable_hook
     console.print(f"run directory: {run.path}")
     return EXIT_OK
 

@@ -158,6 +158,39 @@ def test_sigint_leaves_a_resumable_run(tmp_path: Path) -> None:
         assert [r.kind for r in run.rollouts()].count("policy") == 3
 
 
+def test_an_interrupt_lost_in_a_finaliser_still_stops_training(
+    tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """SIGINT whose KeyboardInterrupt is swallowed (as in a gc callback) stops at the next event."""
+    import gc
+
+    import pilco_cli.learn.loop as loop
+
+    events_after_interrupt: list[str] = []
+    unraisable: list[object] = []
+
+    def raise_in_gc_callback(phase: str, info: dict) -> None:
+        if phase == "start":
+            gc.callbacks.remove(raise_in_gc_callback)
+            signal.raise_signal(signal.SIGINT)
+
+    def training_that_loses_the_interrupt(context, run, *, on_event) -> None:
+        gc.callbacks.append(raise_in_gc_callback)
+        gc.collect()
+        for index in range(3):
+            events_after_interrupt.append(f"rollout {index}")
+            on_event("random_rollout", {"index": index, "steps": 10})
+
+    monkeypatch.setattr(loop, "train", training_that_loses_the_interrupt)
+    monkeypatch.setattr(sys, "unraisablehook", unraisable.append)
+    task = _cheap_task(tmp_path / "task.yaml")
+    assert main(["train", str(task), "--run-dir", str(tmp_path / "run")]) == 130
+    assert events_after_interrupt == ["rollout 0"]
+    assert unraisable == []
+    assert sys.unraisablehook == unraisable.append
+    assert "interrupted" in capsys.readouterr().out
+
+
 @pytest.mark.slow
 def test_evaluate_and_report_run_on_a_trained_run(trained: Path, capsys) -> None:
     assert main(["evaluate", str(trained), "--json", "--rollouts", "25", "--seed", "3"]) == 0
