@@ -534,10 +534,30 @@ def _rename_into_place(staging: Path, final: Path, auto: bool) -> Path:
         candidate = final.with_name(f"{final.name}-{attempt}")
 
 
+def _process_exists(pid: int) -> bool:
+    """Whether a process with this id exists on this machine (signal 0 probes without sending)."""
+    try:
+        os.kill(pid, 0)
+    except ProcessLookupError:
+        return False
+    except PermissionError:
+        return True
+    return True
+
+
 def _remove_stale_staging(parent: Path) -> None:
-    """Remove half-created runs of killed processes (``.<name>.creating-<pid>``, lock free)."""
+    """Remove half-created runs of killed processes (``.<name>.creating-<pid>``).
+
+    A staging directory whose lock is free is stale. One without a lock file was left by a process
+    killed between making the directory and locking it: it is stale once its pid is gone (a live
+    pid may be a creator inside that window, so it is left alone).
+    """
     for entry in parent.iterdir():
-        if not _STAGING.match(entry.name) or not (entry / LOCK_FILE).is_file():
+        if not _STAGING.match(entry.name):
+            continue
+        if not (entry / LOCK_FILE).is_file():
+            if entry.is_dir() and not _process_exists(int(entry.name.rsplit("-", 1)[1])):
+                shutil.rmtree(entry, ignore_errors=True)
             continue
         with open(entry / LOCK_FILE, "a+", encoding="utf-8") as lock_file:
             try:

@@ -401,8 +401,20 @@ def test_half_created_runs_of_dead_processes_are_removed(tmp_path):
     (stale / "run.lock").write_text("999999\n")
     alive = make_run(tmp_path, "alive")  # still holds its lock: must survive as it is
     os.rename(alive.path, tmp_path / ".alive.creating-1")
+    exited = subprocess.run(
+        [sys.executable, "-c", "import os; print(os.getpid())"],
+        check=True,
+        capture_output=True,
+        text=True,
+    )
+    (tmp_path / f".unlocked.creating-{int(exited.stdout)}").mkdir()  # killed before locking
+    (tmp_path / f".window.creating-{os.getppid()}").mkdir()  # live, between mkdir and lock
     make_run(tmp_path, "new")
-    assert sorted(os.listdir(tmp_path)) == [".alive.creating-1", "new"]
+    assert sorted(os.listdir(tmp_path)) == [
+        ".alive.creating-1",
+        f".window.creating-{os.getppid()}",
+        "new",
+    ]
 
 
 def test_opening_something_that_is_not_a_run_is_a_one_line_user_error(tmp_path):
