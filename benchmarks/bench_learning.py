@@ -69,6 +69,7 @@ def train_and_evaluate(
         with RunDirectory.open(run_path) as previous:
             resumed = not previous.has_group("evaluation")
     if resumed:
+        amend_to_task(run_path, task.updated({"seed": seed}))
         run = RunDirectory.open(run_path, write=True)
     else:
         shutil.rmtree(run_path, ignore_errors=True)
@@ -169,19 +170,21 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
         source = CHECKPOINTS / source_name
     if not (source / RUN_FILE).exists():
         return None
-    ignored = {"name", "policy_searches", "seed"}
-    mine = {k: v for k, v in task.model_dump(mode="json").items() if k not in ignored}
-    theirs = {k: v for k, v in source_task.model_dump(mode="json").items() if k not in ignored}
-    differing = sorted(k for k in mine.keys() | theirs.keys() if mine.get(k) != theirs.get(k))
-    if differing:
-        raise SystemExit(f"--continue-from: the tasks differ in {', '.join(differing)}")
+    differing = task_differences(task, source_task) - {"name", "policy_searches", "seed"}
+    if differing - AMENDABLE:
+        raise SystemExit(f"--continue-from: the tasks differ in {', '.join(sorted(differing))}")
     if task.policy_searches < source_task.policy_searches:
         raise SystemExit("--continue-from: the new task has fewer policy searches")
+    # The copy takes the source's amendable settings; `amend_to_task` then changes them, checked
+    # against the stored searches and recorded in the run.
+    renamed = task.updated(
+        {"seed": seed, **{path: dotted(source_task, path) for path in differing & AMENDABLE}}
+    )
     staging = SCRATCH / f".{run_path.name}.continuing"
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)
     shutil.copy2(source / RUN_FILE, staging / RUN_FILE)
-    (staging / TASK_FILE).write_text(dump_task(task.updated({"seed": seed})), encoding="utf-8")
+    (staging / TASK_FILE).write_text(dump_task(renamed), encoding="utf-8")
     with h5py.File(staging / RUN_FILE, "r+") as handle:
         handle.attrs["task"] = task.name
         handle.attrs["continued_from"] = source_name
@@ -193,6 +196,78 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
     staging.rename(run_path)
     print(f"  {run_path.name} continues {source}", flush=True)
     return source_name
+
+
+# Settings whose change during a run leaves its stored searches as they are, when the check in
+# `amend_to_task` passes: the restart patience only decides whether fresh restarts run, and a
+# search whose warm start won would have found the same policy without them (the restarts draw
+# from their own random stream, and nothing else reads their results).
+AMENDABLE = {"optimizer.restart_patience"}
+
+
+def _flat(tree: dict, prefix: str = "") -> dict:
+    flat = {}
+    for key, value in tree.items():
+        if isinstance(value, dict):
+            flat.update(_flat(value, f"{prefix}{key}."))
+        else:
+            flat[f"{prefix}{key}"] = value
+    return flat
+
+
+def task_differences(task, other) -> set[str]:
+    """The dotted paths of the settings in which two tasks differ."""
+    mine, theirs = _flat(task.model_dump(mode="json")), _flat(other.model_dump(mode="json"))
+    return {path for path in mine.keys() | theirs.keys() if mine.get(path) != theirs.get(path)}
+
+
+def dotted(task, path: str):
+    value = task.model_dump(mode="json")
+    for key in path.split("."):
+        value = value[key]
+    return value
+
+
+def amend_to_task(run_path: Path, task) -> str | None:
+    """Bring a resumed run's stored task to ``task`` (its seed set) when they differ only in
+    ``AMENDABLE`` settings and the new settings would have made the same choices for every stored
+    search: each search ran the restarts the new rule asks for, or its warm start won. Records the
+    amendment in the run (``/amendments/``) and returns its reason; refuses any other change."""
+    from pilco_cli.learn.loop import restarts_for_next_search
+    from pilco_cli.spec import dump_task, load_task
+    from pilco_cli.store import TASK_FILE, RunDirectory
+
+    stored_task = load_task(run_path / TASK_FILE)
+    differing = task_differences(task, stored_task)
+    if not differing:
+        return None
+    if differing - AMENDABLE:
+        raise SystemExit(
+            f"{run_path.name}: the task file differs from the run's task in "
+            f"{', '.join(sorted(differing - AMENDABLE))}; resume it with the task it was made with"
+        )
+    with RunDirectory.open(run_path, write=True) as run:
+        summaries = [
+            run.read_group(f"searches/{name}")["summary"] for name in run.group_names("searches")
+        ]
+        for index, summary in enumerate(summaries):
+            wanted = restarts_for_next_search(summaries[:index], task)
+            ran, winner = int(summary["restarts"]), int(summary["winner"])
+            if wanted != ran and not (wanted == 0 and winner == 0):
+                raise SystemExit(
+                    f"{run_path.name}: search {index + 1} ran {ran} restarts and kept start "
+                    f"{winner}; the new task would have run {wanted}, so it cannot be amended"
+                )
+        changes = ", ".join(
+            f"{path} {dotted(stored_task, path)} -> {dotted(task, path)}" for path in differing
+        )
+        reason = (
+            f"after search {len(summaries)}: {changes}; every stored search ran the restarts the "
+            "new setting asks for or was won by its warm start, so none would have changed"
+        )
+        run.amend_task(dump_task(task), reason)
+    print(f"  {run_path.name}: task amended ({reason})", flush=True)
+    return reason
 
 
 def write_results(task_name: str, new_rows: list[dict], report_text: str) -> list[dict]:

@@ -21,7 +21,10 @@ Layout of ``run.h5`` (``layout_version`` 1):
   ``aborted`` (bool), ``complete`` (True);
 - ``/searches/NNN/``, one group per policy search: nested groups and datasets written by the
   learning loop, attributes on the group, ``complete`` (True);
-- ``/evaluation/``: written by ``pilco evaluate``, same conventions.
+- ``/evaluation/``: written by ``pilco evaluate``, same conventions;
+- ``/amendments/NNN/``: present only where the task file was changed during the run by a change
+  that leaves every stored result as it is (:meth:`RunDirectory.amend_task`): datasets
+  ``reason``, ``previous_task_yaml`` and ``task_yaml``.
 
 Crash safety: ``run.h5`` is never modified in place. Every committed write builds a new file
 ``run.h5.tmp`` (a byte copy of ``run.h5`` plus the change, or a repacked copy when a group is
@@ -374,6 +377,25 @@ class RunDirectory:
             exists = key in handle
         self._commit(write, replacing=key if exists else None)
 
+    def amend_task(self, task_yaml: str, reason: str) -> None:
+        """Replace the run's task file by ``task_yaml`` and record ``reason`` as the next
+        ``/amendments/NNN`` (with the replaced text), for a change of task that leaves every
+        stored result as it is; the caller is responsible for checking that.
+
+        The task file is swapped in atomically after the record is committed, so a stop in
+        between leaves the old task with a record saying what was about to change.
+        """
+        previous = self.task_yaml()
+        index = len(self.group_names("amendments")) if self.has_group("amendments") else 0
+        self.write_group(
+            f"amendments/{group_name(index)}",
+            {"reason": reason, "previous_task_yaml": previous, "task_yaml": task_yaml},
+        )
+        temporary = self.path / (TASK_FILE + TEMP_SUFFIX)
+        _write_text_durably(temporary, task_yaml)
+        os.replace(temporary, self.path / TASK_FILE)
+        _fsync_path(self.path)
+
     def delete_group(self, path: str) -> None:
         """Atomically remove the group ``path`` (and everything below it) if it exists."""
         key = normalise_path(path)
@@ -436,7 +458,8 @@ class RunDirectory:
         lock_file.write(f"{os.getpid()}\n")
         lock_file.flush()
         self._lock_file = lock_file
-        (self.path / (RUN_FILE + TEMP_SUFFIX)).unlink(missing_ok=True)
+        for name in (RUN_FILE, TASK_FILE):
+            (self.path / (name + TEMP_SUFFIX)).unlink(missing_ok=True)
         return True
 
     def _acquire_lock(self) -> None:

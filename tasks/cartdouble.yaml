@@ -10,8 +10,10 @@
 # past the upright (0 % success, benchmarks/results/cartdouble-random1.md); with the other two
 # settings and footnote 20's centres but no restarts the whip stayed too
 # (benchmarks/results/cartdouble-random6-m500-centres.md).
-# Differs from benchmarks/tasks/cartdouble-random6-m500-centres-restarts3.yaml only in its name:
-# its seeds go on from that task's runs (bench_learning.py --continue-from).
+# Differs from benchmarks/tasks/cartdouble-random6-m500-centres-restarts3.yaml only in its name
+# and the restart patience (which would have changed no stored search of that task's runs): its
+# seeds go on from those runs (bench_learning.py --continue-from, which checks that and records
+# the amendment in the run).
 name: cartdouble
 seed: 0
 system:
@@ -72,6 +74,11 @@ optimizer:
   # per search seed 0 left the whip at search 7 and predicted success at search 11. The
   # searches run two starts at a time in two threads.
   policy_restarts: 3
+  # In all three seeds no fresh start won a search after the warm start had won one (seed 0:
+  # fresh starts won searches 1-2, seed 1 search 1, seed 2 searches 1-2; the warm start every
+  # later search), so after three warm wins in a row the restarts stop: from then on they cost
+  # three quarters of each search (four starts on one core) and changed nothing (session 22).
+  restart_patience: 3
 evaluation:
   rollouts: 1000
   # Section 3.7.3: "1,000 controlled trajectories of 20 s length each"; 20 s is 266.7 steps of

@@ -104,6 +104,17 @@ def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path
     # A run that exists is not replaced.
     assert bench.continue_run(run_path, more, source_task_file, 3) is None
 
+    # An amendable setting may differ: the copy keeps the source's, for amend_to_task to change.
+    patient = more.updated({"name": "cartpole-patient", "optimizer.restart_patience": 2})
+    patient_path = tmp_path / "scratch" / "cartpole-patient-seed3"
+    assert bench.continue_run(patient_path, patient, source_task_file, 3) == "cartpole-seed3"
+    with RunDirectory.open(patient_path) as run:
+        copied = parse_task(run.task_yaml())
+    assert copied.optimizer == source_task.optimizer and copied.name == "cartpole-patient"
+    assert bench.amend_to_task(patient_path, patient.updated({"seed": 3})) is not None
+    with RunDirectory.open(patient_path) as run:
+        assert parse_task(run.task_yaml()).optimizer.restart_patience == 2
+
     other = more.updated({"name": "cartpole-other", "dt": 0.05})
     with pytest.raises(SystemExit, match="differ in dt"):
         bench.continue_run(
@@ -118,3 +129,50 @@ def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path
         bench.continue_run(run_path.with_name("cartpole-more-seed4"), more, source_task_file, 4)
         is None
     )
+
+
+def _run_with_searches(scratch: Path, task, winners: list[int]) -> Path:
+    from pilco_cli.spec import dump_task
+
+    path = scratch / f"{task.name}-seed{task.seed}"
+    run = RunDirectory.create(
+        path, runs_root=scratch, task_name=task.name, task_yaml=dump_task(task), seed=task.seed
+    )
+    with run:
+        for index, winner in enumerate(winners):
+            summary = {"restarts": 3, "winner": winner, "final_cost_mean": 0.95}
+            run.write_group(f"searches/{index:03d}", {"summary": summary})
+    return path
+
+
+@pytest.mark.parametrize(
+    ("winners", "amendable"),
+    [([2, 0, 0, 0, 0], True), ([0, 0, 0], True), ([2, 0, 0, 0, 1], False), ([1, 2], True)],
+)
+def test_the_restart_patience_is_amended_only_where_no_stored_search_would_change(
+    bench, tmp_path: Path, winners: list[int], amendable: bool
+) -> None:
+    from pilco_cli.spec import load_task, parse_task
+
+    task = load_task(REPO_ROOT / "tasks" / "cartpole.yaml").updated(
+        {"seed": 3, "optimizer.policy_restarts": 3, "optimizer.restart_patience": None}
+    )
+    run_path = _run_with_searches(tmp_path / "scratch", task, winners)
+    patient = task.updated({"optimizer.restart_patience": 3})
+    if not amendable:
+        with pytest.raises(SystemExit, match="search 5 ran 3 restarts and kept start 1"):
+            bench.amend_to_task(run_path, patient)
+        with RunDirectory.open(run_path) as run:
+            assert parse_task(run.task_yaml()).optimizer.restart_patience is None
+            assert not run.has_group("amendments")
+        return
+    reason = bench.amend_to_task(run_path, patient)
+    assert reason.startswith(f"after search {len(winners)}: optimizer.restart_patience None -> 3")
+    with RunDirectory.open(run_path) as run:
+        assert parse_task(run.task_yaml()).optimizer.restart_patience == 3
+        record = run.read_group("amendments/000")
+        assert record["reason"] == reason
+        assert parse_task(record["previous_task_yaml"]).optimizer.restart_patience is None
+    assert bench.amend_to_task(run_path, patient) is None  # already the task: nothing to do
+    with pytest.raises(SystemExit, match="differs from the run's task in dt"):
+        bench.amend_to_task(run_path, patient.updated({"dt": 0.05}))

@@ -283,3 +283,27 @@ def test_initial_rbf_centres_follow_the_tasks_centre_variance(centre_variance) -
     np.testing.assert_allclose(centres.mean(axis=0), [0, 0, 0, 0, 0, 0, -1, -1], atol=0.01)
     expected_cov = np.diag([0.01] * 6 + [5e-5] * 2) if centre_variance is None else 0.1 * np.eye(8)
     np.testing.assert_allclose(np.cov(centres.T), expected_cov, atol=0.004)
+
+
+@pytest.mark.parametrize("patience", [None, 1, 2, 3])
+def test_fresh_restarts_stop_after_a_predicted_success_or_patience_warm_wins(
+    tmp_path: Path, patience
+) -> None:
+    from pilco_cli.learn.loop import restarts_for_next_search
+    from pilco_cli.spec import load_task
+
+    optimizer = {"policy_iterations": 6, "policy_restarts": 3, "restart_patience": patience}
+    task = load_task(_cheap_task(tmp_path / "task.yaml", optimizer=optimizer))
+    grow_below = task.horizon.grow_below
+
+    def summaries(*winners, final=0.9):
+        return [{"winner": w, "final_cost_mean": final} for w in winners]
+
+    assert restarts_for_next_search([], task) == 3
+    assert restarts_for_next_search(summaries(0, 0, 0, 0, final=0.5 * grow_below), task) == 0
+    for history in [(1,), (0,), (2, 0), (0, 0), (1, 0, 0), (0, 0, 0), (0, 3, 0, 0, 0)]:
+        trailing_warm_wins = len(history) - max(
+            (i + 1 for i, w in enumerate(history) if w != 0), default=0
+        )
+        stopped = patience is not None and trailing_warm_wins >= patience
+        assert restarts_for_next_search(summaries(*history), task) == (0 if stopped else 3)

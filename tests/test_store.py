@@ -650,3 +650,34 @@ def test_a_creator_killed_at_random_moments_leaves_only_complete_runs(tmp_path):
         assert opened.task_yaml() == "a: 1\n" and opened.attributes()["seed"] == 1
     RunDirectory.create(None, runs_root=runs_root, task_name="x", task_yaml="", seed=0).close()
     assert [entry.name for entry in runs_root.iterdir() if entry.name.startswith(".")] == []
+
+
+def test_an_amended_task_is_swapped_in_after_its_record(tmp_path, monkeypatch):
+    run = make_run(tmp_path)
+    run.append_rollout(**rollout())
+    run.amend_task("name: cartpole\nseed: 2\n", "first")
+    run.amend_task("name: cartpole\nseed: 3\n", "second")
+    assert run.task_yaml() == "name: cartpole\nseed: 3\n"
+    assert run.group_names("amendments") == ["000", "001"]
+    assert run.read_group("amendments/000") == {
+        "reason": "first",
+        "previous_task_yaml": TASK_YAML,
+        "task_yaml": "name: cartpole\nseed: 2\n",
+    }
+    replace = os.replace
+
+    def replace_only_run_file(source, target):  # stopped after the record, before the swap
+        if Path(target).name != "run.h5":
+            raise Died
+        replace(source, target)
+
+    monkeypatch.setattr("os.replace", replace_only_run_file)
+    with pytest.raises(Died):
+        run.amend_task("name: cartpole\nseed: 4\n", "third")
+    monkeypatch.undo()
+    assert (run.path / "task.yaml.tmp").exists()
+    run.close()
+    reopened = RunDirectory.open(run.path, write=True)
+    assert reopened.task_yaml() == "name: cartpole\nseed: 3\n"
+    assert reopened.read_group("amendments/002")["reason"] == "third"
+    assert not (run.path / "task.yaml.tmp").exists() and len(reopened.rollouts()) == 1

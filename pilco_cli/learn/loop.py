@@ -176,13 +176,7 @@ def train(
             _apply_policy(context, run, policy, len(searches) - 1, horizon, on_event)
 
     for search in range(len(searches), task.policy_searches):
-        # Fresh restarts guard against a search stuck far from the target; once the previous
-        # search predicted success at its horizon, the warm start is better than any fresh start
-        # could become in one search, so the restarts are skipped (saving a core).
-        succeeded = bool(summaries) and (
-            float(summaries[-1]["final_cost_mean"]) < task.horizon.grow_below
-        )
-        restarts = 0 if succeeded else task.optimizer.policy_restarts
+        restarts = restarts_for_next_search(summaries, task)
         summary, policy, dynamics_model, horizon = _one_search(
             context, run, search, policy, horizon, hyperparameters, inducing, restarts, on_event
         )
@@ -191,6 +185,25 @@ def train(
         summaries.append(summary)
         _apply_policy(context, run, policy, search, horizon, on_event)
     return summaries
+
+
+def restarts_for_next_search(summaries: list[dict], task) -> int:
+    """How many fresh restarts the next policy search runs besides its warm start.
+
+    Fresh restarts guard against a search stuck far from the target. Once the previous search
+    predicted success at its horizon, the warm start is better than any fresh start could become
+    in one search, so they are skipped (saving a core); with ``optimizer.restart_patience`` = k
+    they also stop once the warm start (winner 0) has won the last k searches, each of those
+    searches having kept the policy a search without restarts would have found.
+    """
+    optimizer = task.optimizer
+    if summaries and float(summaries[-1]["final_cost_mean"]) < task.horizon.grow_below:
+        return 0
+    patience = optimizer.restart_patience
+    if patience is not None and len(summaries) >= patience:
+        if all(int(summary["winner"]) == 0 for summary in summaries[-patience:]):
+            return 0
+    return optimizer.policy_restarts
 
 
 def _apply_policy(context, run, policy, search: int, horizon: int, on_event: Event) -> None:

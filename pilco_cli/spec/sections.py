@@ -297,6 +297,11 @@ class OptimizerSpec(SpecModel):
         description="Extra policy searches per iteration from fresh random parameters, run "
         "until a search first predicts success at its horizon; the best result is kept.",
     )
+    restart_patience: PositiveInteger | None = spec_field(
+        None,
+        description="Stop the fresh restarts once the warm start has won this many searches "
+        "in a row (null: only a predicted success stops them).",
+    )
     start_split: tuple[Text, ...] = spec_field(
         (),
         description="State entries along which the policy search represents p(x_0) by a "
