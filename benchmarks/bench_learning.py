@@ -20,6 +20,11 @@ loop of Algorithm 2 and nothing else) can go on from that task's runs instead of
 `--continue-from OTHER_TASK.yaml` copies each seed's run of OTHER_TASK (scratch, else its
 checkpoint; finished or not, its evaluation dropped) under the new task and resumes it, and the
 results row records `continued_from`.
+
+A resumed run (from scratch, a checkpoint or `--continue-from`) whose stored task differs from the
+task file is refused, unless the difference is in `AMENDABLE` settings (the restart patience) and
+would have changed none of the stored searches: then the run's task is amended and the change
+recorded in the run's `/amendments/` (see `amend_to_task`).
 """
 
 from __future__ import annotations
@@ -154,7 +159,8 @@ def restore_checkpoint(run_path: Path) -> bool:
 def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str | None:
     """Start the missing scratch run ``run_path`` of ``task`` from a copy of seed ``seed``'s run
     of the task at ``source_task_path``, which must differ from ``task`` only in its name and a
-    smaller or equal ``policy_searches``. Returns the source run's name, or None when
+    smaller or equal ``policy_searches`` (and in ``AMENDABLE`` settings, which the copy takes from
+    the source for ``amend_to_task`` to change). Returns the source run's name, or None when
     ``run_path`` already exists or the source has no run of that seed."""
     import h5py
 

@@ -30,6 +30,7 @@ optimizer:
   gp_iterations: 300
   policy_iterations: 150
   policy_restarts: 3
+  restart_patience: 3
   start_split: []
 evaluation:
   rollouts: 1000
