@@ -1,5 +1,5 @@
-# Task 'cartdouble-random6-m500-centres-restarts3', resolved: every default is written out.
-name: cartdouble-random6-m500-centres-restarts3
+# Task 'cartdouble', resolved: every default is written out.
+name: cartdouble
 seed: 1
 system: {kind: cartdouble, m1: 0.5, m2: 0.5, m3: 0.5, l2: 0.6, l3: 0.6, b: 0.1, g: 9.82}
 dt: 0.075
@@ -30,6 +30,7 @@ optimizer:
   gp_iterations: 300
   policy_iterations: 150
   policy_restarts: 3
+  restart_patience: 3
   start_split: []
 evaluation:
   rollouts: 1000
