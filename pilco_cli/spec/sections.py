@@ -295,7 +295,8 @@ class OptimizerSpec(SpecModel):
     policy_restarts: NonNegativeInteger = spec_field(
         0,
         description="Extra policy searches per iteration from fresh random parameters, run "
-        "until a search first predicts success at its horizon; the best result is kept.",
+        "while the previous search has not predicted success at its horizon (and within "
+        "restart_patience); the best result is kept.",
     )
     restart_patience: PositiveInteger | None = spec_field(
         None,
