@@ -183,8 +183,9 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
         raise SystemExit("--continue-from: the new task has fewer policy searches")
     # The copy takes the source's amendable settings; `amend_to_task` then changes them, checked
     # against the stored searches and recorded in the run.
+    source_settings = settings(source_task)
     renamed = task.updated(
-        {"seed": seed, **{path: dotted(source_task, path) for path in differing & AMENDABLE}}
+        {"seed": seed, **{path: source_settings[path] for path in differing & AMENDABLE}}
     )
     staging = SCRATCH / f".{run_path.name}.continuing"
     shutil.rmtree(staging, ignore_errors=True)
@@ -211,27 +212,25 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
 AMENDABLE = {"optimizer.restart_patience"}
 
 
-def _flat(tree: dict, prefix: str = "") -> dict:
-    flat = {}
-    for key, value in tree.items():
-        if isinstance(value, dict):
-            flat.update(_flat(value, f"{prefix}{key}."))
-        else:
-            flat[f"{prefix}{key}"] = value
-    return flat
+def settings(task) -> dict:
+    """Every setting of a resolved task by its dotted path (``"optimizer.restart_patience"``)."""
+
+    def flat(tree: dict, prefix: str) -> dict:
+        leaves = {}
+        for key, value in tree.items():
+            if isinstance(value, dict):
+                leaves.update(flat(value, f"{prefix}{key}."))
+            else:
+                leaves[f"{prefix}{key}"] = value
+        return leaves
+
+    return flat(task.model_dump(mode="json"), "")
 
 
 def task_differences(task, other) -> set[str]:
     """The dotted paths of the settings in which two tasks differ."""
-    mine, theirs = _flat(task.model_dump(mode="json")), _flat(other.model_dump(mode="json"))
+    mine, theirs = settings(task), settings(other)
     return {path for path in mine.keys() | theirs.keys() if mine.get(path) != theirs.get(path)}
-
-
-def dotted(task, path: str):
-    value = task.model_dump(mode="json")
-    for key in path.split("."):
-        value = value[key]
-    return value
 
 
 def amend_to_task(run_path: Path, task) -> str | None:
@@ -264,9 +263,8 @@ def amend_to_task(run_path: Path, task) -> str | None:
                     f"{run_path.name}: search {index + 1} ran {ran} restarts and kept start "
                     f"{winner}; the new task would have run {wanted}, so it cannot be amended"
                 )
-        changes = ", ".join(
-            f"{path} {dotted(stored_task, path)} -> {dotted(task, path)}" for path in differing
-        )
+        before, after = settings(stored_task), settings(task)
+        changes = ", ".join(f"{path} {before[path]} -> {after[path]}" for path in sorted(differing))
         reason = (
             f"after search {len(summaries)}: {changes}; every stored search ran the restarts the "
             "new setting asks for or was won by its warm start, so none would have changed"

@@ -36,6 +36,7 @@ from pilco_cli.policies import policy_actions
 from pilco_cli.systems.integrate import simulate
 
 if TYPE_CHECKING:  # the run directory is passed in: the store is a layer above learning
+    from pilco_cli.spec import Task
     from pilco_cli.store import RunDirectory
 
 Event = Callable[[str, dict[str, Any]], None]
@@ -187,7 +188,7 @@ def train(
     return summaries
 
 
-def restarts_for_next_search(summaries: list[dict], task) -> int:
+def restarts_for_next_search(summaries: list[dict], task: Task) -> int:
     """How many fresh restarts the next policy search runs besides its warm start.
 
     Fresh restarts guard against a search stuck far from the target. Once the previous search
