@@ -2,13 +2,14 @@
 
 The cart-double-pendulum setting of Table C.3: 8 augmented state inputs (x, dx, dtheta2,
 dtheta3, sin and cos of both angles) + 1 action, 6 targets, an FITC sparse GP with 250 or 300
-inducing inputs, an RBF policy with 200 basis functions, horizon 99 steps (T_max = 7.425 s).
+inducing inputs (Tables C.2 and C.3) or 500 (the shipped task's), an RBF policy with 200 basis
+functions, horizon 99 steps (T_max = 7.425 s).
 The training data are transitions of the simulated cart-double pendulum under random forces, for
 several training-set sizes beyond the threshold: the objective sees only the inducing inputs, so
 its cost must not depend on n.
 
 Run:  OPENBLAS_NUM_THREADS=1 python benchmarks/bench_objective_sparse.py
-      (writes benchmarks/results/objective-sparse.md; check the load average first)
+      (writes benchmarks/results/objective-sparse.md and .png; check the load average first)
 Target: value and gradient <= 4 s on the 2-core machine, independent of n.
 """
 
@@ -31,8 +32,10 @@ from pilco_cli.spec import load_task
 
 TASK = Path(__file__).resolve().parents[1] / "tasks" / "cartdouble.yaml"
 RESULTS = Path(__file__).parent / "results" / "objective-sparse.md"
-SIZES = (400, 800, 1600)
-INDUCING = (250, 300)
+FIGURE = RESULTS.with_suffix(".png")
+SIZES = (600, 1200, 2400)
+INDUCING = (250, 300, 500)
+TARGET_SECONDS = 4.0
 HORIZON = 99
 REPEATS = 3
 
@@ -53,6 +56,34 @@ def random_transitions(context, n: int, rng: np.random.Generator):
         context.first_order_hold,
     )
     return inputs[:n], targets[:n]
+
+
+def plot_seconds(rows: list[tuple]) -> None:
+    """Value-and-gradient time against n, one line per inducing-set size, with the target."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+    import matplotlib.ticker
+
+    figure, axes = plt.subplots(figsize=(7.2, 4.0))
+    for m in INDUCING:
+        mine = [row for row in rows if row[1] == m]
+        axes.plot([row[0] for row in mine], [row[4] for row in mine], "o-", label=f"M = {m}")
+    axes.axhline(
+        TARGET_SECONDS, color="black", linestyle="--", label="target, M = 250-300 (issue 5)"
+    )
+    axes.set_xscale("log")
+    axes.set_xticks(SIZES, [str(n) for n in SIZES])
+    axes.xaxis.set_minor_locator(matplotlib.ticker.NullLocator())
+    axes.set_ylim(0.0, 1.15 * max(TARGET_SECONDS, max(row[4] for row in rows)))
+    axes.set_xlabel("training points n")
+    axes.set_ylabel("value and gradient (s, median)")
+    axes.set_title(f"Cart-double objective, FITC sparse GP, horizon {HORIZON} steps")
+    axes.legend(loc="upper left", bbox_to_anchor=(1.01, 1.0))
+    figure.tight_layout()
+    figure.savefig(FIGURE, dpi=120)
+    plt.close(figure)
 
 
 def main() -> None:
@@ -120,9 +151,16 @@ def main() -> None:
         f"| {n} | {m} | {med:.2f} | {low:.2f} | {first:.1f} |"
         for n, m, _, _, med, low, first in rows
     ]
-    text += ["", "Target (issue 5): <= 4 s, independent of the training-set size n."]
+    text += [
+        "",
+        f"Target (issue 5): <= {TARGET_SECONDS:g} s, independent of the training-set size n, "
+        "for Table C.3's 250-300 inducing inputs. M = 500 is the shipped task's departure (its "
+        "reason is in `tasks/cartdouble.yaml`); its cost grows about as M^2 and is not bound by "
+        f"the target. Figure: `{FIGURE.name}`.",
+    ]
     RESULTS.parent.mkdir(parents=True, exist_ok=True)
     RESULTS.write_text("\n".join(text) + "\n")
+    plot_seconds(rows)
     print(RESULTS.read_text())
 
 
