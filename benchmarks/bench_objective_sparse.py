@@ -10,7 +10,8 @@ its cost must not depend on n.
 
 Run:  OPENBLAS_NUM_THREADS=1 python benchmarks/bench_objective_sparse.py
       (writes benchmarks/results/objective-sparse.md and .png; check the load average first)
-Target: value and gradient <= 4 s on the 2-core machine, independent of n.
+Target: value and gradient <= 4 s on the 2-core machine with 250-300 inducing inputs,
+independent of n.
 """
 
 from __future__ import annotations
@@ -154,7 +155,7 @@ def main() -> None:
     text += [
         "",
         f"Target (issue 5): <= {TARGET_SECONDS:g} s, independent of the training-set size n, "
-        "for Table C.3's 250-300 inducing inputs. M = 500 is the shipped task's departure (its "
+        "for the tables' 250-300 inducing inputs. M = 500 is the shipped task's departure (its "
         "reason is in `tasks/cartdouble.yaml`); its cost grows about as M^2 and is not bound by "
         f"the target. Figure: `{FIGURE.name}`.",
     ]
