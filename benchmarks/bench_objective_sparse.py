@@ -24,7 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from pilco_cli import gp
-from pilco_cli.learn.context import build_context
+from pilco_cli.context import build_context
 from pilco_cli.learn.data import training_set
 from pilco_cli.learn.loop import interact
 from pilco_cli.learn.serialize import dynamics_predictive, measurement_variance

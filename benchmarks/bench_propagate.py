@@ -16,7 +16,7 @@ from pathlib import Path
 import numpy as np
 
 from pilco_cli import gp
-from pilco_cli.learn.context import build_context
+from pilco_cli.context import build_context
 from pilco_cli.policies import PolicyConfig, init_rbf_policy
 from pilco_cli.propagate import objective_value_and_grad
 from pilco_cli.spec import load_task

@@ -159,7 +159,7 @@ def simulate(
     """Run the task's random-action rollouts (Algorithm 2, line 3) and store them in a new run."""
     from rich.console import Console
 
-    from pilco_cli.learn.context import build_context
+    from pilco_cli.context import build_context
     from pilco_cli.learn.loop import collect_random_rollouts
     from pilco_cli.progress import key_value_table
     from pilco_cli.spec import load_task

@@ -34,8 +34,8 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from pilco_cli.context import LearningContext, Stream, build_context, stream_rng
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.learn.context import LearningContext, Stream, build_context, stream_rng
 from pilco_cli.learn.loop import interact, make_controller, rollout_cost
 from pilco_cli.learn.serialize import (
     dynamics_from_group,

@@ -272,7 +272,7 @@ def test_success_and_failure_of_test_rollouts() -> None:
 def test_initial_rbf_centres_follow_the_tasks_centre_variance(centre_variance) -> None:
     """Unset, the centres are drawn from the policy input's distribution under p(x0) (cos of a
     hanging link barely varies); set, from N(that mean, v I) (footnote 20 of section 3.7)."""
-    from pilco_cli.learn.context import build_context
+    from pilco_cli.context import build_context
     from pilco_cli.spec import load_task, task_from_data
 
     data = load_task(ROOT / "tasks" / "cartdouble.yaml").model_dump(mode="json")

@@ -11,7 +11,7 @@ from hypothesis import strategies as st
 from problems import cartpole_setup, random_dynamics, random_rbf_policy
 
 from pilco_cli._jax import jax, jnp
-from pilco_cli.learn.context import build_context
+from pilco_cli.context import build_context
 from pilco_cli.learn.policy_search import search_policy
 from pilco_cli.propagate import (
     _state_cost,

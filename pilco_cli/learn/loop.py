@@ -9,7 +9,7 @@ its last completed step (``resume``) with the same results as an uninterrupted r
    system for the (possibly grown) horizon.
 
 A search whose group exists but whose rollout does not is completed by applying its stored policy.
-The random draws of every step come from streams indexed by the step (see ``learn.context``).
+The random draws of every step come from streams indexed by the step (see :mod:`pilco_cli.context`).
 """
 
 from __future__ import annotations
@@ -21,7 +21,7 @@ from typing import TYPE_CHECKING, Any
 import numpy as np
 
 from pilco_cli import gp
-from pilco_cli.learn.context import LearningContext, Stream, stream_rng
+from pilco_cli.context import LearningContext, Stream, stream_rng
 from pilco_cli.learn.data import policy_features, training_set
 from pilco_cli.learn.policy_search import search_policy
 from pilco_cli.learn.serialize import (
