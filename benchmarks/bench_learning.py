@@ -56,11 +56,13 @@ def train_and_evaluate(
     rerun: bool = False,
     continue_from: Path | None = None,
 ) -> dict:
-    from pilco_cli.evaluate import evaluate_run, run_context, store_evaluation
+    from pilco_cli.context import run_context
+    from pilco_cli.durable import RUN_FILE
+    from pilco_cli.evaluate import evaluate_run
     from pilco_cli.learn.loop import train
     from pilco_cli.report import write_report
     from pilco_cli.spec import dump_task, load_task
-    from pilco_cli.store import RUN_FILE, RunDirectory
+    from pilco_cli.store import RunDirectory
 
     task = load_task(task_path)
     run_path = SCRATCH / run_name(task.name, seed)
@@ -72,7 +74,7 @@ def train_and_evaluate(
     if resumed and rerun:
         # A finished (evaluated) run in scratch is the one being replaced, not one to resume.
         with RunDirectory.open(run_path) as previous:
-            resumed = not previous.has_group("evaluation")
+            resumed = not previous.has_evaluation()
     if resumed:
         amend_to_task(run_path, task.updated({"seed": seed}))
         run = RunDirectory.open(run_path, write=True)
@@ -102,15 +104,15 @@ def train_and_evaluate(
         train_seconds = time.perf_counter() - began
         began = time.perf_counter()
         result = evaluate_run(run)
-        store_evaluation(run, result)
+        run.write_evaluation(result)
         evaluate_seconds = time.perf_counter() - began
         if seed == figures_seed:
             figures = RESULTS / task.name
             write_report(run, figures)
     stages = {
-        "gp_fit_s": sum(float(s["gp_fit_seconds"]) for s in summaries),
-        "policy_search_s": sum(float(s["policy_search_seconds"]) for s in summaries),
-        "prediction_s": sum(float(s["prediction_seconds"]) for s in summaries),
+        "gp_fit_s": sum(float(s.gp_fit_seconds) for s in summaries),
+        "policy_search_s": sum(float(s.policy_search_seconds) for s in summaries),
+        "prediction_s": sum(float(s.prediction_seconds) for s in summaries),
     }
     return {
         "seed": seed,
@@ -130,7 +132,7 @@ def train_and_evaluate(
 def save_checkpoint(run_path: Path) -> Path:
     """Copy an unfinished scratch run's ``task.yaml`` and ``run.h5`` to ``benchmarks/checkpoints/``
     (through a temporary name, so an interrupted copy never looks like a checkpoint)."""
-    from pilco_cli.store import RUN_FILE, TASK_FILE
+    from pilco_cli.durable import RUN_FILE, TASK_FILE
 
     target = CHECKPOINTS / run_path.name
     staging = CHECKPOINTS / f".{run_path.name}.partial"
@@ -145,7 +147,7 @@ def save_checkpoint(run_path: Path) -> Path:
 
 def restore_checkpoint(run_path: Path) -> bool:
     """Put a checkpointed run back into scratch when scratch has no run of that name."""
-    from pilco_cli.store import RUN_FILE
+    from pilco_cli.durable import RUN_FILE
 
     source = CHECKPOINTS / run_path.name
     if (run_path / RUN_FILE).exists() or not (source / RUN_FILE).exists():
@@ -164,8 +166,9 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
     ``run_path`` already exists or the source has no run of that seed."""
     import h5py
 
+    from pilco_cli.durable import LOCK_FILE, RUN_FILE, TASK_FILE
     from pilco_cli.spec import dump_task, load_task
-    from pilco_cli.store import LOCK_FILE, RUN_FILE, TASK_FILE, RunDirectory
+    from pilco_cli.store import RunDirectory
 
     if (run_path / RUN_FILE).exists():
         return None
@@ -196,8 +199,7 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
         handle.attrs["task"] = task.name
         handle.attrs["continued_from"] = source_name
     with RunDirectory.open(staging, write=True) as run:
-        if run.has_group("evaluation"):
-            run.delete_group("evaluation")
+        drop_evaluation(run)
     (staging / LOCK_FILE).unlink(missing_ok=True)
     shutil.rmtree(run_path, ignore_errors=True)
     staging.rename(run_path)
@@ -238,9 +240,10 @@ def amend_to_task(run_path: Path, task) -> str | None:
     ``AMENDABLE`` settings and the new settings would have made the same choices for every stored
     search: each search ran the restarts the new rule asks for, or its warm start won. Records the
     amendment in the run (``/amendments/``) and returns its reason; refuses any other change."""
+    from pilco_cli.durable import TASK_FILE
     from pilco_cli.learn.loop import restarts_for_next_search
     from pilco_cli.spec import dump_task, load_task
-    from pilco_cli.store import TASK_FILE, RunDirectory
+    from pilco_cli.store import RunDirectory
 
     stored_task = load_task(run_path / TASK_FILE)
     differing = task_differences(task, stored_task)
@@ -252,12 +255,10 @@ def amend_to_task(run_path: Path, task) -> str | None:
             f"{', '.join(sorted(differing - AMENDABLE))}; resume it with the task it was made with"
         )
     with RunDirectory.open(run_path, write=True) as run:
-        summaries = [
-            run.read_group(f"searches/{name}")["summary"] for name in run.group_names("searches")
-        ]
+        summaries = run.search_summaries()
         for index, summary in enumerate(summaries):
             wanted = restarts_for_next_search(summaries[:index], task)
-            ran, winner = int(summary["restarts"]), int(summary["winner"])
+            ran, winner = int(summary.restarts), int(summary.winner)
             if wanted != ran and not (wanted == 0 and winner == 0):
                 raise SystemExit(
                     f"{run_path.name}: search {index + 1} ran {ran} restarts and kept start "
@@ -269,9 +270,35 @@ def amend_to_task(run_path: Path, task) -> str | None:
             f"after search {len(summaries)}: {changes}; every stored search ran the restarts the "
             "new setting asks for or was won by its warm start, so none would have changed"
         )
-        run.amend_task(dump_task(task), reason)
+        amend_task(run, dump_task(task), reason)
     print(f"  {run_path.name}: task amended ({reason})", flush=True)
     return reason
+
+
+def amend_task(run, task_yaml: str, reason: str) -> None:
+    """Replace the run's task file by ``task_yaml`` and record ``reason`` as the run's next
+    amendment (with the replaced text), for a change of task that leaves every stored result as
+    it is; the caller is responsible for checking that.
+
+    The task file is swapped in atomically after the record is committed, so a stop in between
+    leaves the old task with a record saying what was about to change.
+    """
+    from pilco_cli.durable import TEMP_SUFFIX, fsync_path, write_text_durably
+    from pilco_cli.record import Amendment
+
+    run.append_amendment(Amendment(reason, run.task_yaml(), task_yaml))
+    temporary = run.task_file.with_name(run.task_file.name + TEMP_SUFFIX)
+    write_text_durably(temporary, task_yaml)
+    os.replace(temporary, run.task_file)
+    fsync_path(run.path)
+
+
+def drop_evaluation(run) -> None:
+    """Remove the run's evaluation, if any, in one atomic step (the file repacked without it)."""
+    from pilco_cli.record import EVALUATION
+
+    if run.has_evaluation():
+        run.files.commit(lambda handle: None, replacing=EVALUATION)
 
 
 def write_results(task_name: str, new_rows: list[dict], report_text: str) -> list[dict]:
@@ -383,7 +410,7 @@ def main() -> None:
         write_results(name, [], report_values(name))
         return
     if args.checkpoint:
-        from pilco_cli.store import RUN_FILE
+        from pilco_cli.durable import RUN_FILE
 
         for seed in args.seeds:
             run_path = SCRATCH / run_name(name, seed)

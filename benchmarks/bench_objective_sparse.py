@@ -25,8 +25,8 @@ import numpy as np
 
 from pilco_cli import gp
 from pilco_cli.context import build_context
+from pilco_cli.interaction import interact
 from pilco_cli.learn.data import training_set
-from pilco_cli.learn.loop import interact
 from pilco_cli.learn.serialize import dynamics_predictive, measurement_variance
 from pilco_cli.propagate import objective_value_and_grad
 from pilco_cli.spec import load_task

@@ -34,29 +34,21 @@ def main() -> None:
     args = parser.parse_args()
 
     from pilco_cli import gp
-    from pilco_cli.evaluate import incurred_distance_and_cost, run_context
-    from pilco_cli.learn.loop import interact, make_controller
-    from pilco_cli.learn.serialize import (
-        dynamics_from_group,
-        dynamics_predictive,
-        hyperparameters_from_group,
-        measurement_variance,
-        policy_from_group,
-    )
+    from pilco_cli.context import run_context
+    from pilco_cli.interaction import incurred_distance_and_cost, interact, policy_controller
     from pilco_cli.store import RunDirectory
 
     np.set_printoptions(precision=3, suppress=True, linewidth=160)
     run = RunDirectory.open(args.run_dir)
     context = run_context(run)
-    group = run.read_group(f"searches/{args.search:03d}")
-    policy = policy_from_group(group["policy"])
-    horizon = int(group["summary"]["horizon"])
-    stored = dynamics_from_group(group["model"])
-    inputs = np.asarray(group["model"]["inputs"])
-    targets = np.asarray(group["model"]["targets"])
-    hyperparameters = hyperparameters_from_group(group["model"])
+    record = run.search(args.search)
+    policy = record.policy
+    horizon = int(record.summary.horizon)
+    stored = record.model.build()
+    inputs = np.asarray(stored.inputs)
+    targets = np.asarray(stored.targets)
     models = {f"stored ({type(stored).__name__})": stored}
-    models["full GP"] = gp.build_model(inputs, targets, hyperparameters)
+    models["full GP"] = gp.build_model(inputs, targets, record.model.hyperparameters)
     for size in args.inducing:
         began = time.perf_counter()
         models[f"FITC {size}"] = gp.fit_sparse(
@@ -66,19 +58,14 @@ def main() -> None:
     steps = [t for t in (horizon // 4, horizon // 3, horizon // 2, 2 * horizon // 3) if t > 0]
     print(f"search {args.search}: n = {len(inputs)}, T = {horizon}; state std at steps {steps}")
     for name, model in models.items():
-        prediction = context.predict(
-            horizon,
-            policy,
-            dynamics_predictive(model),
-            measurement_variance(model, context.setup.propagated_dim),
-        )
+        prediction = context.predict(horizon, policy, *context.propagation_model(model))
         cost = np.asarray(prediction.cost_mean)
         std = np.sqrt(np.diagonal(np.asarray(prediction.state_cov), axis1=1, axis2=2))
         print(f"{name}: V = {cost.sum():.2f}, cost {cost[:: args.every]}")
         for t in steps:
             print(f"    std at step {t}: {std[t][: context.setup.state_dim]}")
     rng = np.random.default_rng(0)
-    result = interact(context, make_controller(context, policy), horizon, rng, args.rollouts)
+    result = interact(context, policy_controller(context, policy), horizon, rng, args.rollouts)
     learned = result.states[:, :, list(context.learned_indices)]  # NaN after an abort
     _, costs = incurred_distance_and_cost(context, result)
     print(

@@ -55,27 +55,20 @@ def main() -> None:
     if args.no_warm and not args.warm_lengthscales and args.restarts == 0:
         parser.error("--no-warm leaves nothing to search: add --warm-lengthscales or --restarts")
 
-    from pilco_cli.evaluate import incurred_distance_and_cost, run_context
-    from pilco_cli.learn.loop import interact, make_controller
+    from pilco_cli.context import run_context
+    from pilco_cli.interaction import incurred_distance_and_cost, interact, policy_controller
     from pilco_cli.learn.policy_search import search_policy
-    from pilco_cli.learn.serialize import (
-        dynamics_from_group,
-        dynamics_predictive,
-        measurement_variance,
-        policy_from_group,
-    )
     from pilco_cli.store import RunDirectory
 
     run = RunDirectory.open(args.run_dir)
     context = run_context(run)
-    group = run.read_group(f"searches/{args.search:03d}")
-    horizon = int(group["summary"]["horizon"])
-    model = dynamics_from_group(group["model"])
-    dynamics = dynamics_predictive(model)
-    noise = measurement_variance(model, context.setup.propagated_dim)
+    record = run.search(args.search)
+    horizon = int(record.summary.horizon)
+    model = record.model.build()
+    dynamics, noise = context.propagation_model(model)
     start_means, start_covs = context.start_components()
     exploration = float(context.task.cost.exploration)
-    stored = float(group["summary"]["objective"])
+    stored = float(record.summary.objective)
     print(
         f"search {args.search}: n = {len(model.inputs)}, T = {horizon}, "
         f"stored objective {stored:.3f}"
@@ -86,7 +79,7 @@ def main() -> None:
         cost = np.asarray(prediction.cost_mean)
         result = interact(
             context,
-            make_controller(context, policy),
+            policy_controller(context, policy),
             horizon,
             np.random.default_rng(0),
             args.rollouts,
@@ -101,7 +94,7 @@ def main() -> None:
             flush=True,
         )
 
-    starts = {"warm start": policy_from_group(group["policy"])}
+    starts = {"warm start": record.policy}
     if args.warm_lengthscales:
         warm = starts["warm start"]
         if not hasattr(warm, "log_lengthscales"):

@@ -25,18 +25,18 @@ def main() -> None:
     parser.add_argument("--rates", nargs="*", default=["dpsi_w", "dpsi_t"])
     args = parser.parse_args()
 
-    from pilco_cli.evaluate import run_context
+    from pilco_cli.context import run_context
     from pilco_cli.store import RunDirectory
 
     run = RunDirectory.open(args.run_dir)
     try:
         context = run_context(run)
-        evaluation = run.read_group("evaluation")
+        evaluation = run.evaluation()
     finally:
         run.close()
     layout = context.system.layout
-    distance = np.asarray(evaluation["distance"])
-    states = np.asarray(evaluation["states"])
+    distance = np.asarray(evaluation.distance)
+    states = np.asarray(evaluation.states)
     running = np.isfinite(distance)  # the distance is NaN after a rollout ended
     last_step = distance.shape[1] - 1
     print(f"{distance.shape[0]} test rollouts of {last_step * context.dt:.1f} s ({args.run_dir})")

@@ -201,7 +201,7 @@ def train(
 
     from rich.console import Console
 
-    from pilco_cli.evaluate import run_context
+    from pilco_cli.context import run_context
     from pilco_cli.learn.loop import train as train_loop
     from pilco_cli.progress import TrainDisplay
     from pilco_cli.spec import load_task
@@ -243,9 +243,7 @@ def train(
     try:
         with run:
             context = run_context(run)
-            display = TrainDisplay(
-                context.task.name, context.task.policy_searches, context.dt, console
-            )
+            display = TrainDisplay(context.task.name, context.task.policy_searches, console)
             display.preload(run)
             with display:
                 train_loop(context, run, on_event=show_or_stop)
@@ -286,14 +284,14 @@ def evaluate(
     """Test a learned policy on many rollouts (Algorithm 3) and print the report's table rows."""
     from rich.console import Console
 
-    from pilco_cli.evaluate import JSON_KEYS, evaluate_run, store_evaluation
+    from pilco_cli.evaluate import JSON_KEYS, evaluate_run
     from pilco_cli.progress import key_value_table
     from pilco_cli.report import summary_rows
 
     run = _open_run(run_dir, write=True)
     with run:
         result = evaluate_run(run, rollouts=rollouts, seed=seed, search=search)
-        store_evaluation(run, result)
+        run.write_evaluation(result)
     if as_json:
         typer.echo(json.dumps({key: result.summary[key] for key in JSON_KEYS}))
         return

@@ -12,14 +12,17 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pilco_cli.policies import PolicyConfig, init_linear_policy, init_rbf_policy
 from pilco_cli.propagate import PropagationSetup
-from pilco_cli.spec import Task
+from pilco_cli.spec import Task, parse_task
 from pilco_cli.systems import System, get_system
+
+if TYPE_CHECKING:
+    from pilco_cli.store import RunDirectory
 
 
 class Stream(IntEnum):
@@ -112,6 +115,14 @@ class LearningContext:
             *self.start_components(),
             measurement_var,
         )
+
+    def propagation_model(self, model) -> tuple[Any, np.ndarray]:
+        """The dynamics model (full or sparse GP) as the propagation uses it: its padded
+        predictive representation and the measurement noise variance the policy sees
+        (:mod:`pilco_cli.learn.serialize`, called from here only)."""
+        from pilco_cli.learn.serialize import dynamics_predictive, measurement_variance
+
+        return dynamics_predictive(model), measurement_variance(model, self.setup.propagated_dim)
 
     def initial_policy(self, rng: np.random.Generator | None = None):
         """Footnote 20 of section 3.7: linear weights ~ N(0, 0.01); RBF centres from the
@@ -208,3 +219,10 @@ def build_context(task: Task, seed: int | None = None) -> LearningContext:
         system_initial_mean=mean,
         system_initial_cov=cov,
     )
+
+
+def run_context(run: RunDirectory, seed: int | None = None) -> LearningContext:
+    """The learning context of a stored run, from its task file and seed (or another seed)."""
+    task = parse_task(run.task_yaml(), source=str(run.task_file))
+    stored_seed = int(run.attributes()["seed"])
+    return build_context(task, seed=stored_seed if seed is None else seed)

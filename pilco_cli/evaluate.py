@@ -8,9 +8,8 @@ search's dynamics model by moment matching.
 Definitions used for the table rows (Tables 3.2-3.12):
 
 - interaction time: the experience the tested policy was learned from, i.e. the total duration of
-  the rollouts before its policy search (the report's accounting: Fig. 3.16(f), "a policy based
-  on 46.1 s experience" after 12 policy searches, is Table 3.2's interaction time of 46.1 s); the
-  total including the tested policy's own trial is reported as ``total_interaction_s``;
+  the rollouts before its policy search (:class:`pilco_cli.record.Experience`); the total
+  including the tested policy's own trial is reported as ``total_interaction_s``;
 - success / failure: the tip distance d(x_T) at the end of a test rollout is at most the success
   distance / larger than the failure distance; an aborted rollout (e.g. a fallen unicycle) is a
   failure and not a success; a task without a success distance whose rollouts can be aborted
@@ -29,21 +28,14 @@ Definitions used for the table rows (Tables 3.2-3.12):
 
 from __future__ import annotations
 
-import json
-from typing import Any, NamedTuple
+from typing import Any
 
 import numpy as np
 
-from pilco_cli.context import LearningContext, Stream, build_context, stream_rng
+from pilco_cli.context import LearningContext, Stream, run_context, stream_rng
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.learn.loop import interact, make_controller, rollout_cost
-from pilco_cli.learn.serialize import (
-    dynamics_from_group,
-    dynamics_predictive,
-    measurement_variance,
-    policy_from_group,
-)
-from pilco_cli.spec import parse_task
+from pilco_cli.interaction import incurred_distance_and_cost, interact, policy_controller
+from pilco_cli.record import EvaluationRecord
 from pilco_cli.store import RunDirectory
 
 NEGLIGIBLE_ERROR_BAR = 0.05
@@ -59,72 +51,49 @@ JSON_KEYS = (
 )
 
 
-class EvaluationResult(NamedTuple):
-    """The stored datasets of ``/evaluation/`` and the table rows."""
-
-    states: np.ndarray  # (R, steps+1, D)
-    actions: np.ndarray  # (R, steps, F)
-    distance: np.ndarray  # (R, steps+1)
-    cost: np.ndarray  # (R, steps+1)
-    aborted: np.ndarray  # (R,)
-    predicted_cost_mean: np.ndarray  # (steps+1,)
-    predicted_cost_var: np.ndarray  # (steps+1,)
-    summary: dict[str, Any]
-
-
-def run_context(run: RunDirectory, seed: int | None = None) -> LearningContext:
-    """The learning context of a run, from its stored task and seed."""
-    task = parse_task(run.task_yaml(), source=str(run.path / "task.yaml"))
-    stored_seed = int(run.attributes()["seed"])
-    return build_context(task, seed=stored_seed if seed is None else seed)
-
-
-def _search_name(run: RunDirectory, search: int | None) -> str:
-    names = run.group_names("searches")
-    if not names:
+def _search_index(run: RunDirectory, search: int | None) -> int:
+    done = run.search_indices()
+    if not done:
         raise PilcoUserError(
             "the run has no completed policy search",
             where=str(run.path),
             fix="train it first with `pilco train`",
         )
     if search is None:
-        return names[-1]
-    if search < 0 or f"{search:03d}" not in names:
+        return done[-1]
+    if search not in done:
         raise PilcoUserError(
-            f"policy search {search} does not exist (searches 0..{len(names) - 1})",
+            f"policy search {search} does not exist (searches 0..{len(done) - 1})",
             where=str(run.path),
             fix="pass --search with an existing index",
         )
-    return f"{search:03d}"
+    return search
+
+
+def learned_search(context: LearningContext, summaries: list) -> int | None:
+    """The first policy search from which every search predicts success with negligible error
+    bars at the end of its horizon ("learned after", module docstring), or None."""
+    for j in range(len(summaries)):
+        good = all(
+            float(s.final_cost_mean) < context.task.horizon.grow_below
+            and 2.0 * float(s.final_cost_std) <= NEGLIGIBLE_ERROR_BAR
+            for s in summaries[j:]
+        )
+        if good:
+            return j
+    return None
 
 
 def learning_statistics(context: LearningContext, run: RunDirectory, search: int) -> dict[str, Any]:
     """Interaction time, 'learned after' and the first always-successful trial (module doc) for
     the policy of search ``search``."""
     rollouts = run.rollouts()
-    durations = np.array([len(r.actions) * r.dt for r in rollouts])
-    before = np.array([r.kind == "random" or r.policy_search < search for r in rollouts])
-    interaction = float(durations[before].sum())
-    summaries = [
-        run.read_group(f"searches/{name}")["summary"] for name in run.group_names("searches")
-    ]
-    random_count = sum(1 for r in rollouts if r.kind == "random")
-
-    learned_search = None
-    for j in range(len(summaries)):
-        good = all(
-            float(s["final_cost_mean"]) < context.task.horizon.grow_below
-            and 2.0 * float(s["final_cost_std"]) <= NEGLIGIBLE_ERROR_BAR
-            for s in summaries[j:]
-        )
-        if good:
-            learned_search = j
-            break
+    experience = run.experience()
+    learned = learned_search(context, run.search_summaries())
     learned_after_s = learned_after_trials = None
-    if learned_search is not None:
-        trials = random_count + learned_search
-        learned_after_trials = int(trials)
-        learned_after_s = float(durations[:trials].sum())
+    if learned is not None:
+        learned_after_trials = experience.trials_before(learned)
+        learned_after_s = experience.before(learned)
 
     success_distance = context.task.evaluation.success_distance
     first_successful = None
@@ -138,31 +107,14 @@ def learning_statistics(context: LearningContext, run: RunDirectory, search: int
                 first_successful = index + 1  # trials are counted from 1
                 break
     return {
-        "interaction_time_s": interaction,
-        "total_interaction_s": float(durations.sum()),
+        "interaction_time_s": experience.before(search),
+        "total_interaction_s": experience.total,
         "learned_after_s": learned_after_s,
         "learned_after_trials": learned_after_trials,
-        "learned_after_search": learned_search,
+        "learned_after_search": learned,
         "all_trials_successful_from": first_successful,
         "trials": len(rollouts),
     }
-
-
-def incurred_distance_and_cost(context: LearningContext, result) -> tuple[np.ndarray, np.ndarray]:
-    """Tip distance (R, T+1) and immediate cost (R, T+1) of simulated rollouts (a
-    :func:`pilco_cli.systems.integrate.simulate` result): after an abort the distance is NaN and
-    the cost is 1, the saturating cost's maximum (module docstring)."""
-    states = np.asarray(result.states)
-    count, length = states.shape[:2]
-    valid = np.arange(length)[None, :] <= np.asarray(result.length)[:, None]
-    distance = np.full((count, length), np.nan)
-    cost = np.ones((count, length))
-    flat_states = np.where(valid[..., None], states, 0.0).reshape(-1, states.shape[-1])
-    distance_all = context.system.tip_distance(flat_states, context.params).reshape(count, -1)
-    cost_all = rollout_cost(context, flat_states).reshape(count, -1)
-    distance[valid] = distance_all[valid]
-    cost[valid] = cost_all[valid]
-    return distance, cost
 
 
 def success_and_failure(
@@ -197,29 +149,23 @@ def evaluate_run(
     rollouts: int | None = None,
     seed: int | None = None,
     search: int | None = None,
-) -> EvaluationResult:
+) -> EvaluationRecord:
     """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction."""
     context = run_context(run)
     task = context.task
-    name = _search_name(run, search)
-    group = run.read_group(f"searches/{name}")
-    policy = policy_from_group(group["policy"])
+    index = _search_index(run, search)
+    tested = run.search(index)
     count = int(task.evaluation.rollouts if rollouts is None else rollouts)
     if count < 1:
         raise PilcoUserError(f"--rollouts {count} is not positive", fix="pass at least 1")
     steps = context.steps(task.evaluation.duration)
     rng = stream_rng(context.seed if seed is None else seed, Stream.EVALUATION)
-    result = interact(context, make_controller(context, policy), steps, rng, count)
+    result = interact(context, policy_controller(context, tested.policy), steps, rng, count)
     states = np.asarray(result.states)
     distance, cost = incurred_distance_and_cost(context, result)
 
-    model = dynamics_from_group(group["model"])
-    prediction = context.predict(
-        steps,
-        policy,
-        dynamics_predictive(model),
-        measurement_variance(model, context.setup.propagated_dim),
-    )
+    model = tested.model.build()
+    prediction = context.predict(steps, tested.policy, *context.propagation_model(model))
     cost_mean = np.asarray(prediction.cost_mean)
     cost_var = np.asarray(prediction.cost_var)
 
@@ -231,15 +177,15 @@ def evaluate_run(
     )
     summary = {
         "rollouts": count,
-        "search": int(name),
-        **learning_statistics(context, run, int(name)),
+        "search": index,
+        **learning_statistics(context, run, index),
         "success_rate": None if success is None else float(np.mean(success)),
         "failure_rate": float(np.mean(failure)),
         "V_predicted": float(cost_mean.sum()),
         "V_empirical": float(cost.sum(axis=1).mean()),
         "evaluation_duration_s": float(steps * context.dt),
     }
-    return EvaluationResult(
+    return EvaluationRecord(
         states=states,
         actions=np.asarray(result.actions),
         distance=distance,
@@ -248,21 +194,4 @@ def evaluate_run(
         predicted_cost_mean=cost_mean,
         predicted_cost_var=cost_var,
         summary=summary,
-    )
-
-
-def store_evaluation(run: RunDirectory, result: EvaluationResult) -> None:
-    """Write ``/evaluation/`` (replacing an earlier evaluation) in one atomic step."""
-    run.write_group(
-        "evaluation",
-        {
-            "states": result.states,
-            "actions": result.actions,
-            "distance": result.distance,
-            "cost": result.cost,
-            "aborted": result.aborted,
-            "predicted_cost_mean": result.predicted_cost_mean,
-            "predicted_cost_var": result.predicted_cost_var,
-            "summary_json": json.dumps(result.summary),
-        },
     )

@@ -1,10 +1,10 @@
 """Nested dicts as HDF5 groups, and the completeness marker of a group being written.
 
-The run directory (:mod:`pilco_cli.store`) stores every record as a group whose members are
+The run record (:mod:`pilco_cli.record`) stores every record as a group whose members are
 datasets (arrays, numbers, strings) or further groups, mirrored by a nested ``dict``. A group
 carries the attribute ``complete = False`` while it is written and ``complete = True`` as its last
 step; readers skip incomplete groups. This module holds the conversions and the tree walks; the
-file handling (copy-on-write commits, locking) stays in :mod:`pilco_cli.store`.
+file handling (copy-on-write commits, locking) is in :mod:`pilco_cli.durable`.
 """
 
 from __future__ import annotations
@@ -70,19 +70,40 @@ def check_tree(tree: Mapping[str, Any]) -> None:
             raise ValueError(f"cannot store {name!r} = {value!r} (not an array, number or string)")
 
 
+def create_dataset(group: h5py.Group, name: str, value: Any) -> h5py.Dataset:
+    """Store one value as the dataset ``name`` of ``group``: a string (or an array of strings) as
+    variable-length UTF-8, anything else as the NumPy array it converts to.
+
+    Every dataset of the run record is created here (the one place to add a storage filter).
+    """
+    if isinstance(value, str):
+        return group.create_dataset(name, data=value, dtype=h5py.string_dtype())
+    array = np.asarray(value)
+    if array.dtype.kind == "U":
+        return group.create_dataset(name, data=array.astype(object), dtype=h5py.string_dtype())
+    return group.create_dataset(name, data=array)
+
+
 def write_tree(group: h5py.Group, tree: Mapping[str, Any]) -> None:
     """Write ``tree`` into ``group``: mappings as groups; arrays, numbers, strings as datasets."""
     for name, value in tree.items():
         if isinstance(value, Mapping):
             write_tree(group.create_group(name), value)
-        elif isinstance(value, str):
-            group.create_dataset(name, data=value, dtype=h5py.string_dtype())
         else:
-            array = np.asarray(value)
-            if array.dtype.kind == "U":
-                group.create_dataset(name, data=array.astype(object), dtype=h5py.string_dtype())
-            else:
-                group.create_dataset(name, data=array)
+            create_dataset(group, name, value)
+
+
+def write_complete_group(
+    parent: h5py.Group, key: str, tree: Mapping[str, Any], attrs: Mapping[str, Any]
+) -> None:
+    """Create the group ``key`` below ``parent`` holding ``tree`` with ``attrs`` on it, marked
+    incomplete until its last member and attribute are written (module docstring)."""
+    group = parent.create_group(key)
+    group.attrs[COMPLETE] = False
+    write_tree(group, tree)
+    for name, value in attrs.items():
+        group.attrs[name] = attribute_value(value)
+    group.attrs[COMPLETE] = True
 
 
 def read_tree(group: h5py.Group) -> dict:

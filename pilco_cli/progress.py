@@ -9,12 +9,15 @@ new trial and the horizon, and a row per completed search.
 from __future__ import annotations
 
 import time
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 from rich.text import Text
+
+if TYPE_CHECKING:
+    from pilco_cli.store import RunDirectory
 
 SEARCH_COLUMNS = (
     ("search", "#"),
@@ -57,10 +60,9 @@ def key_value_table(title: str, rows: list[tuple[str, str]]) -> Table:
 class TrainDisplay:
     """A live view of Algorithm 2 driven by the learning loop's events."""
 
-    def __init__(self, task_name: str, total_searches: int, dt: float, console: Console) -> None:
+    def __init__(self, task_name: str, total_searches: int, console: Console) -> None:
         self.task_name = task_name
         self.total = total_searches
-        self.dt = dt
         self.console = console
         self.rows: list[dict[str, Any]] = []
         self.current: dict[str, Any] = {}
@@ -69,33 +71,28 @@ class TrainDisplay:
         self.started = time.perf_counter()
         self.live = Live(self._render(), console=console, refresh_per_second=4, transient=False)
 
-    def preload(self, run: Any) -> None:
+    def preload(self, run: RunDirectory) -> None:
         """Show what a resumed run has done already (its rollouts and completed searches)."""
-        rollouts = run.rollouts()
-        by_search = {r.policy_search: r for r in rollouts if r.kind == "policy"}
-        interaction = sum(len(r.actions) * r.dt for r in rollouts if r.kind == "random")
-        for name in run.group_names("searches"):
-            summary = run.read_group(f"searches/{name}")["summary"]
-            trial = by_search.get(int(name))
-            if trial is None:
+        experience = run.experience()
+        tried = {r.policy_search for r in run.rollouts() if r.kind == "policy"}
+        for summary in run.search_summaries():
+            if summary.search not in tried:
                 continue
-            interaction += len(trial.actions) * trial.dt
             self.rows.append(
                 {
-                    "search": int(name) + 1,
-                    "n": int(summary["n"]),
-                    "horizon": int(summary["horizon"]),
-                    "interaction": f"{interaction:.1f}",
-                    "gp": f"{float(summary['gp_fit_seconds']):.1f}",
-                    "policy": f"{float(summary['policy_search_seconds']):.1f}",
-                    "iterations": int(summary["iterations"]),
-                    "V": f"{float(summary['predicted_V']):.3f}",
-                    "final": f"{float(summary['final_cost_mean']):.3f} ± "
-                    f"{float(summary['final_cost_std']):.3f}",
+                    "search": summary.search + 1,
+                    "n": summary.n,
+                    "horizon": summary.horizon,
+                    "interaction": f"{experience.before(summary.search + 1):.1f}",
+                    "gp": f"{summary.gp_fit_seconds:.1f}",
+                    "policy": f"{summary.policy_search_seconds:.1f}",
+                    "iterations": summary.iterations,
+                    "V": f"{summary.predicted_V:.3f}",
+                    "final": f"{summary.final_cost_mean:.3f} ± {summary.final_cost_std:.3f}",
                     "incurred": "stored",
                 }
             )
-        self.interaction = sum(len(r.actions) * r.dt for r in rollouts)
+        self.interaction = experience.total
 
     def __enter__(self) -> TrainDisplay:
         self.live.__enter__()
@@ -119,7 +116,7 @@ class TrainDisplay:
 
     def __call__(self, kind: str, data: dict[str, Any]) -> None:
         if kind == "random_rollout":
-            self.interaction += data["steps"] * self.dt
+            self.interaction = data["interaction_s"]
             self.status = f"random rollout {data['index'] + 1}: {data['steps']} steps"
         elif kind == "search_start":
             self.current = {
@@ -147,7 +144,7 @@ class TrainDisplay:
             )
             self.status = f"search {data['search'] + 1}: applying the policy"
         elif kind == "policy_rollout":
-            self.interaction += data["steps"] * self.dt
+            self.interaction = data["interaction_s"]
             self.current.update(
                 incurred=f"{data['incurred_cost']:.2f}",
                 interaction=f"{self.interaction:.1f}",

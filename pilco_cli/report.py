@@ -12,7 +12,6 @@
 
 from __future__ import annotations
 
-import json
 import math
 from pathlib import Path
 from typing import Any
@@ -203,10 +202,10 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
 
 def write_report(run: RunDirectory, out: Path) -> list[Path]:
     """Write the figures and ``summary.md`` of an evaluated run into ``out``; returns the paths."""
-    from pilco_cli.evaluate import run_context
-    from pilco_cli.learn.loop import rollout_cost
+    from pilco_cli.context import run_context
+    from pilco_cli.interaction import rollout_cost
 
-    if not run.has_group("evaluation"):
+    if not run.has_evaluation():
         raise PilcoUserError(
             "the run has not been evaluated",
             where=str(run.path),
@@ -214,52 +213,41 @@ def write_report(run: RunDirectory, out: Path) -> list[Path]:
         )
     context = run_context(run)
     task = context.task
-    evaluation = run.read_group("evaluation")
-    summary = json.loads(str(evaluation["summary_json"]))
+    evaluation = run.evaluation()
+    summary = evaluation.summary
     out.mkdir(parents=True, exist_ok=True)
     written = []
 
     path = out / "distance_histogram.png"
     plot_distance_histogram(
-        evaluation["distance"], tuple(task.evaluation.distance_bins), context.dt, path
+        evaluation.distance, tuple(task.evaluation.distance_bins), context.dt, path
     )
     written.append(path)
 
     path = out / "cost_quantiles.png"
     plot_cost_quantiles(
-        evaluation["predicted_cost_mean"],
-        evaluation["predicted_cost_var"],
-        evaluation["cost"],
+        evaluation.predicted_cost_mean,
+        evaluation.predicted_cost_var,
+        evaluation.cost,
         context.dt,
         path,
     )
     written.append(path)
 
     rollouts = run.rollouts()
-    by_search = {r.policy_search: r for r in rollouts if r.kind == "policy"}
-    experience = 0.0
-    consumed = 0
+    experience = run.experience()
+    trials = {r.policy_search: r for r in rollouts if r.kind == "policy"}
     searches = []
-    for name in run.group_names("searches"):
-        index = int(name)
-        group = run.read_group(f"searches/{name}")
-        while consumed < len(rollouts) and (
-            rollouts[consumed].kind == "random" or rollouts[consumed].policy_search < index
-        ):
-            experience += len(rollouts[consumed].actions) * rollouts[consumed].dt
-            consumed += 1
-        trial = by_search.get(index)
-        incurred = None
-        if trial is not None:
-            incurred = rollout_cost(context, trial.states)
+    for record in run.searches():
+        trial = trials.get(record.index)
         searches.append(
             {
-                "index": index,
-                "experience": experience,
-                "cost_mean": group["prediction"]["cost_mean"],
-                "cost_var": group["prediction"]["cost_var"],
-                "incurred": incurred,
-                "summary": group["summary"],
+                "index": record.index,
+                "experience": experience.before(record.index),
+                "cost_mean": record.prediction.cost_mean,
+                "cost_var": record.prediction.cost_var,
+                "incurred": None if trial is None else rollout_cost(context, trial.states),
+                "summary": record.summary,
             }
         )
     path = out / "learning_progress.png"
@@ -287,10 +275,9 @@ def write_report(run: RunDirectory, out: Path) -> list[Path]:
     for s in searches:
         row = s["summary"]
         lines.append(
-            f"| {s['index'] + 1} | {int(row['n'])} | {int(row['horizon'])} | "
-            f"{float(row['predicted_V']):.3f} | {float(row['final_cost_mean']):.3f} ± "
-            f"{float(row['final_cost_std']):.3f} | {float(row['gp_fit_seconds']):.1f} | "
-            f"{float(row['policy_search_seconds']):.1f} |"
+            f"| {s['index'] + 1} | {row.n} | {row.horizon} | {row.predicted_V:.3f} | "
+            f"{row.final_cost_mean:.3f} ± {row.final_cost_std:.3f} | "
+            f"{row.gp_fit_seconds:.1f} | {row.policy_search_seconds:.1f} |"
         )
     lines += [
         "",

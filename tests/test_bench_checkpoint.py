@@ -3,11 +3,13 @@
 from __future__ import annotations
 
 import importlib.util
+import os
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from pilco_cli.record import Amendment, RolloutRecord, SearchSummary
 from pilco_cli.store import RunDirectory
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
@@ -29,13 +31,7 @@ def bench(tmp_path: Path, monkeypatch: pytest.MonkeyPatch):
 def _append_rollout(run: RunDirectory, value: float) -> None:
     states = np.full((4, 4), value)
     run.append_rollout(
-        states=states,
-        observed=states + 0.5,
-        actions=np.zeros((3, 1)),
-        kind="random",
-        policy_search=-1,
-        dt=0.1,
-        aborted=False,
+        RolloutRecord(states, states + 0.5, np.zeros((3, 1)), "random", -1, 0.1, False)
     )
 
 
@@ -83,7 +79,7 @@ def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path
 
     source_path = _unfinished_run(tmp_path / "scratch", rollouts=2)
     with RunDirectory.open(source_path, write=True) as run:
-        run.write_group("evaluation", {"distance": np.ones(3)})
+        run.files.write_group("evaluation", {"distance": np.ones(3)})
     source_task_file = REPO_ROOT / "tasks" / "cartpole.yaml"
     source_task = load_task(source_task_file)
     more = source_task.updated(
@@ -94,12 +90,12 @@ def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path
     assert bench.continue_run(run_path, more, source_task_file, 3) == "cartpole-seed3"
     with RunDirectory.open(run_path) as run:
         assert len(run.rollouts()) == 2
-        assert not run.has_group("evaluation")
+        assert not run.has_evaluation()
         assert run.attributes()["task"] == "cartpole-more"
         stored = parse_task(run.task_yaml())
         assert (stored.policy_searches, stored.seed) == (more.policy_searches, 3)
     with RunDirectory.open(source_path) as run:  # the source run is left as it was
-        assert run.has_group("evaluation")
+        assert run.has_evaluation()
         assert run.attributes()["task"] == "cartpole"
     # A run that exists is not replaced.
     assert bench.continue_run(run_path, more, source_task_file, 3) is None
@@ -140,8 +136,15 @@ def _run_with_searches(scratch: Path, task, winners: list[int]) -> Path:
     )
     with run:
         for index, winner in enumerate(winners):
-            summary = {"restarts": 3, "winner": winner, "final_cost_mean": 0.95}
-            run.write_group(f"searches/{index:03d}", {"summary": summary})
+            summary = dict.fromkeys(SearchSummary._fields, 0) | {
+                "search": index,
+                "restarts": 3,
+                "winner": winner,
+                "final_cost_mean": 0.95,
+                "recovered": "",
+            }
+            # Only the summaries matter to the amendment check: the rest of the search is left out.
+            run.files.write_group(f"searches/{index:03d}", {"summary": summary})
     return path
 
 
@@ -164,15 +167,61 @@ def test_the_restart_patience_is_amended_only_where_no_stored_search_would_chang
             bench.amend_to_task(run_path, patient)
         with RunDirectory.open(run_path) as run:
             assert parse_task(run.task_yaml()).optimizer.restart_patience is None
-            assert not run.has_group("amendments")
+            assert run.amendments() == []
         return
     reason = bench.amend_to_task(run_path, patient)
     assert reason.startswith(f"after search {len(winners)}: optimizer.restart_patience None -> 3")
     with RunDirectory.open(run_path) as run:
         assert parse_task(run.task_yaml()).optimizer.restart_patience == 3
-        record = run.read_group("amendments/000")
-        assert record["reason"] == reason
-        assert parse_task(record["previous_task_yaml"]).optimizer.restart_patience is None
+        (record,) = run.amendments()
+        assert record.reason == reason
+        assert parse_task(record.previous_task_yaml).optimizer.restart_patience is None
     assert bench.amend_to_task(run_path, patient) is None  # already the task: nothing to do
     with pytest.raises(SystemExit, match="differs from the run's task in dt"):
         bench.amend_to_task(run_path, patient.updated({"dt": 0.05}))
+
+
+class Died(BaseException):
+    """Stands for the process stopping abruptly at the patched step."""
+
+
+def test_an_amended_task_is_swapped_in_after_its_record(bench, tmp_path, monkeypatch) -> None:
+    path = _unfinished_run(tmp_path / "scratch", rollouts=1)
+    run = RunDirectory.open(path, write=True)
+    bench.amend_task(run, "name: cartpole\nseed: 2\n", "first")
+    bench.amend_task(run, "name: cartpole\nseed: 3\n", "second")
+    assert run.task_yaml() == "name: cartpole\nseed: 3\n"
+    assert run.amendments() == [
+        Amendment("first", TASK_YAML, "name: cartpole\nseed: 2\n"),
+        Amendment("second", "name: cartpole\nseed: 2\n", "name: cartpole\nseed: 3\n"),
+    ]
+    replace = os.replace
+
+    def replace_only_run_file(source, target):  # stopped after the record, before the swap
+        if Path(target).name != "run.h5":
+            raise Died
+        replace(source, target)
+
+    monkeypatch.setattr("os.replace", replace_only_run_file)
+    with pytest.raises(Died):
+        bench.amend_task(run, "name: cartpole\nseed: 4\n", "third")
+    monkeypatch.undo()
+    assert (run.path / "task.yaml.tmp").exists()
+    run.close()
+    reopened = RunDirectory.open(run.path, write=True)
+    assert reopened.task_yaml() == "name: cartpole\nseed: 3\n"
+    assert reopened.amendments()[2].reason == "third"
+    assert not (run.path / "task.yaml.tmp").exists() and len(reopened.rollouts()) == 1
+    reopened.close()
+
+
+def test_dropping_the_evaluation_repacks_the_run(bench, tmp_path) -> None:
+    path = _unfinished_run(tmp_path / "scratch", rollouts=1)
+    with RunDirectory.open(path, write=True) as run:
+        before = (path / "run.h5").stat().st_size
+        run.files.write_group("evaluation", {"states": np.zeros(50_000)})
+        assert run.has_evaluation()
+        bench.drop_evaluation(run)
+        bench.drop_evaluation(run)  # nothing left to drop
+        assert not run.has_evaluation() and len(run.rollouts()) == 1
+    assert (path / "run.h5").stat().st_size < before + 10_000

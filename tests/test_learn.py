@@ -56,8 +56,8 @@ def _learning_content(run_path: Path) -> dict:
     for rollout in run.rollouts():
         for field in ("states", "observed", "actions"):
             content[f"rollouts/{rollout.index}/{field}"] = getattr(rollout, field)
-    for name in run.group_names("searches"):
-        group = run.read_group(f"searches/{name}")
+    for name in run.files.group_names("searches"):
+        group = run.files.read_group(f"searches/{name}")
         for key, value in _arrays(group):
             if "seconds" not in key:
                 content[f"searches/{name}/{key}"] = value
@@ -79,26 +79,29 @@ def test_training_stores_every_artefact(trained: Path) -> None:
     rollouts = run.rollouts()
     assert [r.kind for r in rollouts] == ["random", "policy", "policy"]
     assert [r.policy_search for r in rollouts] == [-1, 0, 1]
-    assert run.group_names("searches") == ["000", "001"]
-    for name in ("000", "001"):
-        group = run.read_group(f"searches/{name}")
-        horizon = int(group["summary"]["horizon"])
-        assert group["prediction"]["state_mean"].shape == (horizon + 1, 4)
-        assert group["prediction"]["state_cov"].shape == (horizon + 1, 4, 4)
-        assert group["prediction"]["cost_mean"].shape == (horizon + 1,)
-        assert group["prediction"]["cost_var"].shape == (horizon + 1,)
-        n = int(group["summary"]["n"])
-        assert group["model"]["inputs"].shape == (n, 6)  # [x, dx, dtheta, sin, cos] + u
-        assert group["model"]["targets"].shape == (n, 4)
-        assert group["policy"]["centres"].shape == (8, 5)
-        assert len(group["optimizer"]["objective"]) >= 1
-        assert float(group["summary"]["gp_fit_seconds"]) > 0
+    assert run.search_indices() == [0, 1]
+    for record in run.searches():
+        horizon = record.summary.horizon
+        assert record.prediction.state_mean.shape == (horizon + 1, 4)
+        assert record.prediction.state_cov.shape == (horizon + 1, 4, 4)
+        assert record.prediction.cost_mean.shape == (horizon + 1,)
+        assert record.prediction.cost_var.shape == (horizon + 1,)
+        n = record.summary.n
+        assert record.model.group["inputs"].shape == (n, 6)  # [x, dx, dtheta, sin, cos] + u
+        assert record.model.group["targets"].shape == (n, 4)
+        assert record.policy.centres.shape == (8, 5)
+        assert len(record.optimizer.objective) >= 1
+        assert record.summary.gp_fit_seconds > 0
+    # The interaction time before each search: the random rollout (1 s), then each trial.
+    experience = run.experience()
+    assert [experience.before(j) for j in range(3)] == pytest.approx([1.0, 1.8, 2.6])
+    assert experience.total == pytest.approx(2.6) and experience.trials_before(1) == 2
     run.close()
 
 
 @pytest.mark.slow
 def test_resume_after_interruption_gives_identical_results(trained: Path, tmp_path: Path) -> None:
-    from pilco_cli.evaluate import run_context
+    from pilco_cli.context import run_context
     from pilco_cli.learn.loop import train
 
     task = _cheap_task(tmp_path / "task.yaml")
@@ -113,7 +116,7 @@ def test_resume_after_interruption_gives_identical_results(trained: Path, tmp_pa
     with pytest.raises(KeyboardInterrupt):
         train(context, run, on_event=interrupt_after_first_search)
     run.close()
-    assert RunDirectory.open(tmp_path / "run").group_names("searches") == ["000"]
+    assert RunDirectory.open(tmp_path / "run").search_indices() == [0]
 
     assert main(["train", "--resume", str(tmp_path / "run")]) == 0
     resumed, reference = _learning_content(tmp_path / "run"), _learning_content(trained)
@@ -140,7 +143,7 @@ def test_sigint_leaves_a_resumable_run(tmp_path: Path) -> None:
     while time.monotonic() < deadline:
         if (run_dir / "run.h5").exists():
             with RunDirectory.open(run_dir) as run:
-                if run.group_names("searches"):
+                if run.search_indices():
                     break
         if process.poll() is not None:
             pytest.fail(f"train ended early: {process.communicate()}")
@@ -150,11 +153,11 @@ def test_sigint_leaves_a_resumable_run(tmp_path: Path) -> None:
     assert process.returncode == 130, stderr.decode()
     assert b"Traceback" not in stderr
     with RunDirectory.open(run_dir) as run:
-        done = run.group_names("searches")
+        done = run.search_indices()
         assert 1 <= len(done) <= 3
     assert main(["train", "--resume", str(run_dir)]) == 0
     with RunDirectory.open(run_dir) as run:
-        assert run.group_names("searches") == ["000", "001", "002"]
+        assert run.search_indices() == [0, 1, 2]
         assert [r.kind for r in run.rollouts()].count("policy") == 3
 
 
@@ -210,15 +213,16 @@ def test_evaluate_and_report_run_on_a_trained_run(trained: Path, capsys) -> None
     assert result["interaction_time_s"] == pytest.approx(1.0 + 0.8)
     assert 0.0 <= result["success_rate"] <= 1.0 and 0.0 <= result["failure_rate"] <= 1.0
     with RunDirectory.open(trained) as run:
-        evaluation = run.read_group("evaluation")
+        evaluation = run.evaluation()
     steps = 12
-    assert evaluation["states"].shape == (25, steps + 1, 4)
-    assert evaluation["actions"].shape == (25, steps, 1)
-    assert evaluation["distance"].shape == (25, steps + 1)
-    assert evaluation["cost"].shape == (25, steps + 1)
-    assert np.all((evaluation["cost"] >= 0) & (evaluation["cost"] <= 1))
+    assert evaluation.states.shape == (25, steps + 1, 4)
+    assert evaluation.actions.shape == (25, steps, 1)
+    assert evaluation.distance.shape == (25, steps + 1)
+    assert evaluation.cost.shape == (25, steps + 1)
+    assert np.all((evaluation.cost >= 0) & (evaluation.cost <= 1))
     # The hanging-down start is 2 l = 1.2 m from the upright target.
-    assert np.all(evaluation["distance"][:, 0] > 1.0)
+    assert np.all(evaluation.distance[:, 0] > 1.0)
+    assert evaluation.summary["search"] == 1 and evaluation.summary["rollouts"] == 25
 
     out = trained / "figures"
     assert main(["report", str(trained), "--out", str(out)]) == 0
@@ -239,13 +243,13 @@ def test_above_the_threshold_the_dynamics_model_is_sparse(tmp_path: Path, capsys
     task = _cheap_task(tmp_path / "task.yaml", searches=3, model=model)
     assert main(["train", str(task), "--run-dir", str(tmp_path / "run")]) == 0
     with RunDirectory.open(tmp_path / "run") as run:
-        first, second, third = (run.read_group(f"searches/{i:03d}") for i in range(3))
-    assert int(first["summary"]["n"]) == 10 and not first["summary"]["sparse"]
-    assert "inducing_inputs" not in first["model"]
-    for group in (second, third):  # 18 and 26 points: FITC with 12 inducing inputs
-        assert group["summary"]["sparse"]
-        assert group["model"]["inducing_inputs"].shape == (12, 6)
-        assert np.all(np.isfinite(group["prediction"]["cost_mean"]))
+        first, second, third = run.searches()
+    assert first.summary.n == 10 and not first.summary.sparse
+    assert first.model.inducing_inputs is None
+    for record in (second, third):  # 18 and 26 points: FITC with 12 inducing inputs
+        assert record.summary.sparse
+        assert record.model.inducing_inputs.shape == (12, 6)
+        assert np.all(np.isfinite(record.prediction.cost_mean))
     capsys.readouterr()  # the training display
     assert main(["evaluate", str(tmp_path / "run"), "--json", "--rollouts", "10"]) == 0
     assert json.loads(capsys.readouterr().out)["rollouts"] == 10
@@ -290,6 +294,7 @@ def test_fresh_restarts_stop_after_a_predicted_success_or_patience_warm_wins(
     tmp_path: Path, patience
 ) -> None:
     from pilco_cli.learn.loop import restarts_for_next_search
+    from pilco_cli.record import SearchSummary
     from pilco_cli.spec import load_task
 
     optimizer = {"policy_iterations": 6, "policy_restarts": 3, "restart_patience": patience}
@@ -297,7 +302,8 @@ def test_fresh_restarts_stop_after_a_predicted_success_or_patience_warm_wins(
     grow_below = task.horizon.grow_below
 
     def summaries(*winners, final=0.9):
-        return [{"winner": w, "final_cost_mean": final} for w in winners]
+        blank = dict.fromkeys(SearchSummary._fields, 0)
+        return [SearchSummary(**blank | {"winner": w, "final_cost_mean": final}) for w in winners]
 
     assert restarts_for_next_search([], task) == 3
     assert restarts_for_next_search(summaries(0, 0, 0, 0, final=0.5 * grow_below), task) == 0

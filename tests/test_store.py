@@ -20,7 +20,8 @@ from hypothesis import strategies as st
 
 from pilco_cli import __version__
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.store import RunDirectory, group_name, software_versions, usable_cpus
+from pilco_cli.record import RolloutRecord, group_name
+from pilco_cli.store import RunDirectory, software_versions, usable_cpus
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TASK_YAML = "name: cartpole\nsystem:\n  kind: cartpole\n# comment kept verbatim\r\n"
@@ -73,18 +74,19 @@ WRITER_SOURCE = textwrap.dedent(
         return {"returns": rng.normal(size=300), "counter": counter}
 
     if __name__ == "__main__":
+        from pilco_cli.record import RolloutRecord
         from pilco_cli.store import RunDirectory
 
         run = RunDirectory.open(Path(sys.argv[1]), write=True)
         print("ready", flush=True)
         while True:
-            n_rollouts = len(run.group_names("rollouts"))
-            n_searches = len(run.group_names("searches"))
+            n_rollouts = len(run.files.group_names("rollouts"))
+            n_searches = len(run.files.group_names("searches"))
             if n_rollouts <= n_searches + 1:
-                run.append_rollout(**rollout_record(n_rollouts))
+                run.append_rollout(RolloutRecord(**rollout_record(n_rollouts)))
             else:
-                run.write_group(f"searches/{n_searches:03d}", *search_record(n_searches))
-            run.write_group("evaluation", evaluation_record(n_rollouts + n_searches))
+                run.files.write_group(f"searches/{n_searches:03d}", *search_record(n_searches))
+            run.files.write_group("evaluation", evaluation_record(n_rollouts + n_searches))
     """
 )
 WRITER = {}
@@ -126,6 +128,14 @@ def rollout(steps: int = 3, state_dim: int = 4, action_dim: int = 1, **overrides
     return record | overrides
 
 
+def remove_group(run: RunDirectory, path: str) -> None:
+    """Delete a group by a repacking commit, as the learning benchmark drops an evaluation."""
+    with h5py.File(run.path / "run.h5", "r") as handle:
+        exists = path in handle
+    if exists:
+        run.files.commit(lambda handle: None, replacing=path)
+
+
 # ---- layout ---------------------------------------------------------------------------------
 
 
@@ -134,7 +144,7 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
     assert sorted(os.listdir(run.path)) == ["run.h5", "run.lock", "task.yaml"]
     assert run.task_yaml() == TASK_YAML
     record = rollout(steps=5, kind="policy", policy_search=0, dt=0.025, aborted=True)
-    assert run.append_rollout(**record) == 0
+    assert run.append_rollout(RolloutRecord(**record)) == 0
     with h5py.File(run.path / "run.h5", "r") as handle:
         assert set(handle.attrs) == {
             "pilco_version",
@@ -184,7 +194,7 @@ def test_rollouts_come_back_in_order_with_their_attributes(tmp_path):
     run = make_run(tmp_path)
     records = [rollout(steps=2 + index) for index in range(3)]
     records[2] |= dict(kind="policy", policy_search=1, aborted=True, dt=0.05)
-    assert [run.append_rollout(**record) for record in records] == [0, 1, 2]
+    assert [run.append_rollout(RolloutRecord(**record)) for record in records] == [0, 1, 2]
     stored = RunDirectory.open(run.path).rollouts()
     assert [item.index for item in stored] == [0, 1, 2]
     for item, record in zip(stored, records, strict=True):
@@ -201,7 +211,7 @@ def test_rollouts_come_back_in_order_with_their_attributes(tmp_path):
 
 def test_inconsistent_rollouts_are_refused_and_leave_the_file_unchanged(tmp_path):
     run = make_run(tmp_path)
-    run.append_rollout(**rollout())
+    run.append_rollout(RolloutRecord(**rollout()))
     before = (run.path / "run.h5").read_bytes()
     bad = [
         rollout(actions=np.zeros((4, 1))),  # steps of actions != steps of states - 1
@@ -214,11 +224,11 @@ def test_inconsistent_rollouts_are_refused_and_leave_the_file_unchanged(tmp_path
     ]
     for record in bad:
         with pytest.raises(ValueError):
-            run.append_rollout(**record)
+            run.append_rollout(RolloutRecord(**record))
     assert (run.path / "run.h5").read_bytes() == before
     assert not (run.path / "run.h5.tmp").exists()
     # A rollout aborted at once has no actions at all and is still stored.
-    assert run.append_rollout(**rollout(steps=0, aborted=True)) == 1
+    assert run.append_rollout(RolloutRecord(**rollout(steps=0, aborted=True))) == 1
 
 
 # ---- groups ---------------------------------------------------------------------------------
@@ -240,85 +250,90 @@ def test_nested_group_round_trip_with_attributes(tmp_path):
         "nothing": {},
     }
     attrs = {"seconds": 12.25, "line_searches": 4, "method": "L-BFGS", "ok": True, "v": [1, 2]}
-    run.write_group("searches/000", tree, attrs)
+    run.files.write_group("searches/000", tree, attrs)
     reopened = RunDirectory.open(run.path)
-    assert_trees_equal(reopened.read_group("searches/000"), tree)
-    read_attrs = reopened.group_attributes("searches/000")
+    assert_trees_equal(reopened.files.read_group("searches/000"), tree)
+    read_attrs = reopened.files.group_attributes("searches/000")
     np.testing.assert_array_equal(read_attrs.pop("v"), [1, 2])
     assert read_attrs == {"seconds": 12.25, "line_searches": 4, "method": "L-BFGS", "ok": True}
-    assert reopened.read_group("searches/000/model/deeper") == {
+    assert reopened.files.read_group("searches/000/model/deeper") == {
         "still": {"deeper": {"value": 2.5, "label": "ünïcode"}}
     }
-    assert reopened.has_group("searches/000/model") and not reopened.has_group("searches/001")
-    assert reopened.group_names("searches/000") == ["model", "nothing", "optimizer", "prediction"]
+    assert reopened.files.has_group("searches/000/model") and not reopened.files.has_group(
+        "searches/001"
+    )
+    assert reopened.files.group_names("searches/000") == [
+        "model",
+        "nothing",
+        "optimizer",
+        "prediction",
+    ]
     with pytest.raises(ValueError):
-        run.write_group("searches/001", {"bad": None})
+        run.files.write_group("searches/001", {"bad": None})
     with pytest.raises(ValueError):
-        run.write_group("searches/001", {"a/b": 1.0})
+        run.files.write_group("searches/001", {"a/b": 1.0})
     with pytest.raises(ValueError):
-        run.write_group("searches/001", {"a": 1.0}, {"complete": True})
-    assert not run.has_group("searches/001")
+        run.files.write_group("searches/001", {"a": 1.0}, {"complete": True})
+    assert not run.files.has_group("searches/001")
 
 
 def test_rewrite_replace_delete_and_sorted_names(tmp_path):
     run = make_run(tmp_path)
     for index in (10, 2, 0, 1):
-        run.write_group(f"searches/{group_name(index)}", {"index": index})
-    run.write_group("searches/1000", {"index": 1000})
-    assert run.group_names("searches") == ["000", "001", "002", "010", "1000"]
-    assert run.group_names("") == ["rollouts", "searches"]
-    run.write_group("searches/002", {"replaced": np.ones(3)}, {"note": "second"})
-    assert_trees_equal(run.read_group("searches/002"), {"replaced": np.ones(3)})
-    assert run.group_attributes("searches/002") == {"note": "second"}
-    run.delete_group("searches/010")
-    run.delete_group("searches/does-not-exist")
-    assert run.group_names("searches") == ["000", "001", "002", "1000"]
-    run.write_group("evaluation", {"returns": np.arange(4.0)})
-    assert run.group_names("") == ["evaluation", "rollouts", "searches"]
-    assert run.read_group("searches/000") == {"index": 0}
+        run.files.write_group(f"searches/{group_name(index)}", {"index": index})
+    run.files.write_group("searches/1000", {"index": 1000})
+    assert run.files.group_names("searches") == ["000", "001", "002", "010", "1000"]
+    assert run.files.group_names("") == ["rollouts", "searches"]
+    run.files.write_group("searches/002", {"replaced": np.ones(3)}, {"note": "second"})
+    assert_trees_equal(run.files.read_group("searches/002"), {"replaced": np.ones(3)})
+    assert run.files.group_attributes("searches/002") == {"note": "second"}
+    remove_group(run, "searches/010")
+    remove_group(run, "searches/does-not-exist")
+    assert run.files.group_names("searches") == ["000", "001", "002", "1000"]
+    run.files.write_group("evaluation", {"returns": np.arange(4.0)})
+    assert run.files.group_names("") == ["evaluation", "rollouts", "searches"]
+    assert run.files.read_group("searches/000") == {"index": 0}
     with pytest.raises(KeyError):
-        run.read_group("searches/010")
-    with pytest.raises(ValueError):
-        run.delete_group("")
+        run.files.read_group("searches/010")
     with run.snapshot():  # reads inside see one state; writes inside still go to the current file
-        run.write_group("evaluation", {"returns": np.arange(5.0)})
-        run.write_group("evaluation", {"returns": np.arange(6.0)})
-        run.write_group("searches/2000", {"first": 1})
-        run.write_group("searches/2000", {"second": 2})
-        run.delete_group("searches/000")
-        assert len(run.read_group("evaluation")["returns"]) == 4
-        assert run.group_names("searches") == ["000", "001", "002", "1000"]
-    assert len(run.read_group("evaluation")["returns"]) == 6
-    assert run.group_names("searches") == ["001", "002", "1000", "2000"]
-    assert run.read_group("searches/2000") == {"second": 2}
+        run.files.write_group("evaluation", {"returns": np.arange(5.0)})
+        run.files.write_group("evaluation", {"returns": np.arange(6.0)})
+        run.files.write_group("searches/2000", {"first": 1})
+        run.files.write_group("searches/2000", {"second": 2})
+        remove_group(run, "searches/000")
+        assert len(run.files.read_group("evaluation")["returns"]) == 4
+        assert run.files.group_names("searches") == ["000", "001", "002", "1000"]
+    assert len(run.files.read_group("evaluation")["returns"]) == 6
+    assert run.files.group_names("searches") == ["001", "002", "1000", "2000"]
+    assert run.files.read_group("searches/2000") == {"second": 2}
 
 
 def test_replacing_and_deleting_groups_repacks_the_file(tmp_path):
     run = make_run(tmp_path)
     empty_size = (run.path / "run.h5").stat().st_size
     payload = np.random.default_rng(1).normal(size=25_000)  # 200 kB
-    run.write_group("evaluation", {"returns": payload})
+    run.files.write_group("evaluation", {"returns": payload})
     one_copy = (run.path / "run.h5").stat().st_size
     for counter in range(10):
-        run.write_group("evaluation", {"returns": payload + counter})
+        run.files.write_group("evaluation", {"returns": payload + counter})
     assert (run.path / "run.h5").stat().st_size < 1.1 * one_copy
-    np.testing.assert_array_equal(run.read_group("evaluation")["returns"], payload + 9)
-    run.delete_group("evaluation")
+    np.testing.assert_array_equal(run.files.read_group("evaluation")["returns"], payload + 9)
+    remove_group(run, "evaluation")
     assert (run.path / "run.h5").stat().st_size < empty_size + 10_000
 
 
 def test_partly_written_groups_are_invisible(tmp_path):
     run = make_run(tmp_path)
-    run.append_rollout(**rollout())
-    run.write_group("searches/000", {"a": 1.0})
+    run.append_rollout(RolloutRecord(**rollout()))
+    run.files.write_group("searches/000", {"a": 1.0})
     with h5py.File(run.path / "run.h5", "r+") as handle:  # as a writer killed in place would leave
         handle.create_group("searches/001/model").attrs["complete"] = True
         handle["searches/001"].attrs["complete"] = False
         handle.create_group("rollouts/001").attrs["complete"] = False
-    assert run.group_names("searches") == ["000"]
-    assert not run.has_group("searches/001") and not run.has_group("searches/001/model")
+    assert run.files.group_names("searches") == ["000"]
+    assert not run.files.has_group("searches/001") and not run.files.has_group("searches/001/model")
     with pytest.raises(KeyError):
-        run.read_group("searches/001/model")
+        run.files.read_group("searches/001/model")
     assert [item.index for item in run.rollouts()] == [0]
 
 
@@ -352,8 +367,8 @@ def shared_run_path(tmp_path_factory) -> Path:
 @given(tree=trees())
 def test_round_trip_of_generated_trees(shared_run_path, tree):
     with RunDirectory.open(shared_run_path) as run:
-        run.write_group("searches/000", tree)
-    assert_trees_equal(RunDirectory.open(shared_run_path).read_group("searches/000"), tree)
+        run.files.write_group("searches/000", tree)
+    assert_trees_equal(RunDirectory.open(shared_run_path).files.read_group("searches/000"), tree)
 
 
 # ---- creating and opening -------------------------------------------------------------------
@@ -361,7 +376,7 @@ def test_round_trip_of_generated_trees(shared_run_path, tree):
 
 def test_create_refuses_to_overwrite(tmp_path):
     run = make_run(tmp_path)
-    run.append_rollout(**rollout())
+    run.append_rollout(RolloutRecord(**rollout()))
     run.close()
     (tmp_path / "other").mkdir()
     (tmp_path / "other" / "notes.txt").write_text("keep me")
@@ -442,7 +457,7 @@ def test_opening_something_that_is_not_a_run_is_a_one_line_user_error(tmp_path):
 
 def test_open_removes_a_stale_temporary_file(tmp_path):
     run = make_run(tmp_path)
-    run.append_rollout(**rollout())
+    run.append_rollout(RolloutRecord(**rollout()))
     run.close()
     (run.path / "run.h5.tmp").write_bytes(b"half written")
     assert len(RunDirectory.open(run.path).rollouts()) == 1
@@ -474,7 +489,7 @@ def kill(process: subprocess.Popen) -> None:
 
 def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_stale(tmp_path):
     run = make_run(tmp_path)
-    run.append_rollout(**rollout())
+    run.append_rollout(RolloutRecord(**rollout()))
     run.close()
     holder_source = (
         "import sys\nfrom pathlib import Path\nfrom pilco_cli.store import RunDirectory\n"
@@ -489,16 +504,20 @@ def test_a_second_writer_is_refused_and_a_dead_writers_lock_is_stale(tmp_path):
     reader = RunDirectory.open(run.path)  # reading needs no lock
     assert len(reader.rollouts()) == 1 and reader.task_yaml() == TASK_YAML
     with pytest.raises(PilcoUserError):
-        reader.append_rollout(**rollout())
+        reader.append_rollout(RolloutRecord(**rollout()))
     with pytest.raises(PilcoUserError):
-        reader.write_group("evaluation", {"a": 1.0})
+        reader.files.write_group("evaluation", {"a": 1.0})
     kill(holder)
     assert (run.path / "run.lock").read_text().strip() == str(holder.pid)  # left by the dead one
     with RunDirectory.open(run.path, write=True) as writer:
-        assert writer.append_rollout(**rollout()) == 1
+        assert writer.append_rollout(RolloutRecord(**rollout())) == 1
         with pytest.raises(PilcoUserError, match=rf"process {os.getpid()}"):
-            RunDirectory.open(run.path).append_rollout(**rollout())  # same process, other object
-    assert RunDirectory.open(run.path).append_rollout(**rollout()) == 2  # released by `with`
+            RunDirectory.open(run.path).append_rollout(
+                RolloutRecord(**rollout())
+            )  # same process, other object
+    assert (
+        RunDirectory.open(run.path).append_rollout(RolloutRecord(**rollout())) == 2
+    )  # released by `with`
 
 
 def verify_run(run_path: Path) -> tuple[int, int]:
@@ -521,15 +540,15 @@ def verify_snapshot(run: RunDirectory) -> tuple[int, int]:
         assert (item.kind, item.policy_search, item.dt, item.aborted) == tuple(
             expected[name] for name in ("kind", "policy_search", "dt", "aborted")
         )
-    searches = run.group_names("searches")
+    searches = run.files.group_names("searches")
     assert searches == [group_name(index) for index in range(len(searches))]
     assert len(searches) <= max(len(stored) - 1, 0)  # the writer's schedule
     for name in searches:
         tree, attrs = WRITER["search_record"](int(name))
-        assert_trees_equal(run.read_group(f"searches/{name}"), tree)
-        assert run.group_attributes(f"searches/{name}") == attrs
-    if run.has_group("evaluation"):
-        evaluation = run.read_group("evaluation")
+        assert_trees_equal(run.files.read_group(f"searches/{name}"), tree)
+        assert run.files.group_attributes(f"searches/{name}") == attrs
+    if run.files.has_group("evaluation"):
+        evaluation = run.files.read_group("evaluation")
         assert_trees_equal(evaluation, WRITER["evaluation_record"](evaluation["counter"]))
         assert 0 <= len(stored) + len(searches) - evaluation["counter"] <= 3
     return len(stored), len(searches)
@@ -573,7 +592,7 @@ def test_writer_killed_at_random_moments_never_loses_or_corrupts_anything(tmp_pa
         assert not (run.path / "run.h5.tmp").exists()  # cleaned up by open
     assert sum(counts[-1]) >= 8 and killed_mid_write >= 2 and replaced >= 3
     with RunDirectory.open(run.path, write=True) as resumed:  # appending continues
-        index = resumed.append_rollout(**WRITER["rollout_record"](counts[-1][0]))
+        index = resumed.append_rollout(RolloutRecord(**WRITER["rollout_record"](counts[-1][0])))
     assert index == counts[-1][0]
     assert verify_run(run.path)[0] == index + 1
 
@@ -589,18 +608,20 @@ def die(*args, **kwargs):
 @pytest.mark.parametrize("stage", ["copy", "dataset", "fsync", "replace"])
 def test_a_write_stopped_at_any_stage_changes_nothing(tmp_path, monkeypatch, stage):
     run = make_run(tmp_path)
-    run.append_rollout(**rollout())
-    run.write_group("evaluation", {"a": 1.0})
+    run.append_rollout(RolloutRecord(**rollout()))
+    run.files.write_group("evaluation", {"a": 1.0})
     before = (run.path / "run.h5").read_bytes()
     operations = {
-        "append": lambda: run.append_rollout(**rollout()),
-        "new group": lambda: run.write_group("searches/000", {"b": np.ones(3), "c": {"d": 2}}),
-        "replace group": lambda: run.write_group("evaluation", {"a": 2.0, "e": 3.0}),
-        "delete group": lambda: run.delete_group("evaluation"),
+        "append": lambda: run.append_rollout(RolloutRecord(**rollout())),
+        "new group": lambda: run.files.write_group(
+            "searches/000", {"b": np.ones(3), "c": {"d": 2}}
+        ),
+        "replace group": lambda: run.files.write_group("evaluation", {"a": 2.0, "e": 3.0}),
+        "delete group": lambda: remove_group(run, "evaluation"),
     }
     if stage == "copy":
         monkeypatch.setattr("shutil.copyfile", die)
-        monkeypatch.setattr("pilco_cli.store.copy_except", die)
+        monkeypatch.setattr("pilco_cli.durable.copy_except", die)
     elif stage == "dataset":
         monkeypatch.setattr("h5py.Group.create_dataset", die)
         del operations["delete group"]  # creates no dataset
@@ -614,9 +635,9 @@ def test_a_write_stopped_at_any_stage_changes_nothing(tmp_path, monkeypatch, sta
     run.close()
     reopened = RunDirectory.open(run.path)
     assert not (run.path / "run.h5.tmp").exists()
-    assert len(reopened.rollouts()) == 1 and reopened.group_names("searches") == []
-    assert reopened.read_group("evaluation") == {"a": 1.0}
-    assert reopened.append_rollout(**rollout()) == 1
+    assert len(reopened.rollouts()) == 1 and reopened.files.group_names("searches") == []
+    assert reopened.files.read_group("evaluation") == {"a": 1.0}
+    assert reopened.append_rollout(RolloutRecord(**rollout())) == 1
 
 
 CREATOR_SOURCE = textwrap.dedent(
@@ -650,34 +671,3 @@ def test_a_creator_killed_at_random_moments_leaves_only_complete_runs(tmp_path):
         assert opened.task_yaml() == "a: 1\n" and opened.attributes()["seed"] == 1
     RunDirectory.create(None, runs_root=runs_root, task_name="x", task_yaml="", seed=0).close()
     assert [entry.name for entry in runs_root.iterdir() if entry.name.startswith(".")] == []
-
-
-def test_an_amended_task_is_swapped_in_after_its_record(tmp_path, monkeypatch):
-    run = make_run(tmp_path)
-    run.append_rollout(**rollout())
-    run.amend_task("name: cartpole\nseed: 2\n", "first")
-    run.amend_task("name: cartpole\nseed: 3\n", "second")
-    assert run.task_yaml() == "name: cartpole\nseed: 3\n"
-    assert run.group_names("amendments") == ["000", "001"]
-    assert run.read_group("amendments/000") == {
-        "reason": "first",
-        "previous_task_yaml": TASK_YAML,
-        "task_yaml": "name: cartpole\nseed: 2\n",
-    }
-    replace = os.replace
-
-    def replace_only_run_file(source, target):  # stopped after the record, before the swap
-        if Path(target).name != "run.h5":
-            raise Died
-        replace(source, target)
-
-    monkeypatch.setattr("os.replace", replace_only_run_file)
-    with pytest.raises(Died):
-        run.amend_task("name: cartpole\nseed: 4\n", "third")
-    monkeypatch.undo()
-    assert (run.path / "task.yaml.tmp").exists()
-    run.close()
-    reopened = RunDirectory.open(run.path, write=True)
-    assert reopened.task_yaml() == "name: cartpole\nseed: 3\n"
-    assert reopened.read_group("amendments/002")["reason"] == "third"
-    assert not (run.path / "task.yaml.tmp").exists() and len(reopened.rollouts()) == 1

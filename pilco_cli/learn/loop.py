@@ -16,28 +16,31 @@ from __future__ import annotations
 
 import time
 from collections.abc import Callable
-from typing import TYPE_CHECKING, Any
+from typing import Any, NamedTuple
 
 import numpy as np
 
 from pilco_cli import gp
 from pilco_cli.context import LearningContext, Stream, stream_rng
-from pilco_cli.learn.data import policy_features, training_set
-from pilco_cli.learn.policy_search import search_policy
-from pilco_cli.learn.serialize import (
-    dynamics_predictive,
-    hyperparameters_from_group,
-    measurement_variance,
-    model_group,
-    policy_from_group,
-    policy_group,
+from pilco_cli.interaction import (
+    interact,
+    policy_controller,
+    random_controller,
+    rollout_cost,
+    rollout_record,
 )
-from pilco_cli.policies import policy_actions
-from pilco_cli.systems.integrate import simulate
-
-if TYPE_CHECKING:  # the run directory is passed in: the store is a layer above learning
-    from pilco_cli.spec import Task
-    from pilco_cli.store import RunDirectory
+from pilco_cli.learn.data import training_set
+from pilco_cli.learn.policy_search import SearchResult, search_policy
+from pilco_cli.record import (
+    OptimizerTrace,
+    Prediction,
+    RolloutRecord,
+    SearchRecord,
+    SearchSummary,
+    StoredModel,
+)
+from pilco_cli.spec import Task
+from pilco_cli.store import RunDirectory
 
 Event = Callable[[str, dict[str, Any]], None]
 
@@ -46,88 +49,27 @@ def _quiet(kind: str, data: dict[str, Any]) -> None:
     return None
 
 
-def make_controller(context: LearningContext, policy) -> Callable[[np.ndarray, int], np.ndarray]:
-    """The deterministic policy pi(x) (3.7) on measured system states (B, D_sys) -> (B, F)."""
-    learned = list(context.learned_indices)
+class WarmStart(NamedTuple):
+    """What a policy search takes over from the one before it (or from the task, for the first)."""
 
-    def controller(observed: np.ndarray, t: int) -> np.ndarray:
-        features = policy_features(np.asarray(observed)[:, learned], context.angle_indices)
-        return np.asarray(policy_actions(policy, context.policy_config, features))
+    policy: Any
+    horizon: int  # steps
+    hyperparameters: Any  # of the previous dynamics GP, or None
+    inducing_inputs: np.ndarray | None  # of the previous sparse GP, or None
 
-    return controller
+    @classmethod
+    def initial(cls, context: LearningContext) -> WarmStart:
+        return cls(context.initial_policy(), context.initial_horizon, None, None)
 
-
-def random_controller(context: LearningContext, rng: np.random.Generator):
-    """Actions drawn uniformly from [-u_max, u_max] at every step (Algorithm 2, line 3)."""
-    u_max = context.u_max
-
-    def controller(observed: np.ndarray, t: int) -> np.ndarray:
-        return rng.uniform(-u_max, u_max, size=(observed.shape[0], u_max.size))
-
-    return controller
-
-
-def abort_condition(context: LearningContext):
-    """The task's abort test on true states (B, D_sys) -> (B,) bool, or None."""
-    limits = context.task.evaluation.abort_limits(context.system.layout)
-    if not limits:
-        return None
-    indices = np.array([index for index, _ in limits])
-    bounds = np.array([bound for _, bound in limits])
-
-    def abort(states: np.ndarray) -> np.ndarray:
-        return np.any(np.abs(states[:, indices]) > bounds, axis=1)
-
-    return abort
-
-
-def interact(context: LearningContext, controller, steps: int, rng: np.random.Generator, count=1):
-    """Apply a controller to the simulated system from x_0 ~ p(x_0) (Algorithm 2, line 11)."""
-    x0 = rng.multivariate_normal(context.system_initial_mean, context.system_initial_cov, count)
-    return simulate(
-        context.system,
-        context.params,
-        x0,
-        controller,
-        steps,
-        context.dt,
-        context.task.control.hold,
-        np.asarray(context.task.measurement_noise, dtype=np.float64),
-        rng,
-        abort=abort_condition(context),
-    )
-
-
-def _store_rollout(run: RunDirectory, context, rollouts, kind: str, search: int) -> int:
-    length = int(rollouts.length[0])
-    return run.append_rollout(
-        states=rollouts.states[0, : length + 1],
-        observed=rollouts.observed[0, : length + 1],
-        actions=rollouts.actions[0, :length],
-        kind=kind,
-        policy_search=search,
-        dt=context.dt,
-        aborted=bool(rollouts.aborted[0]),
-    )
-
-
-def rollout_cost(context: LearningContext, states: np.ndarray) -> np.ndarray:
-    """The incurred immediate cost c(x) (3.18 or 3.29) of system states (..., D_sys)."""
-    from pilco_cli.costs import immediate_cost
-
-    setup = context.setup
-    x = states[:, list(context.learned_indices)]
-    return np.asarray(
-        immediate_cost(
-            setup.cost_kind,
-            x,
-            np.asarray(setup.cost_angle_combinations).reshape(-1, setup.state_dim),
-            setup.cost_j_indices,
-            np.asarray(setup.cost_C),
-            np.asarray(setup.cost_j_target),
-            setup.cost_width,
+    @classmethod
+    def after(cls, search: SearchRecord) -> WarmStart:
+        model = search.model
+        return cls(
+            search.policy,
+            int(search.summary.next_horizon),
+            model.hyperparameters,
+            model.inducing_inputs,
         )
-    )
 
 
 def collect_random_rollouts(
@@ -136,7 +78,7 @@ def collect_random_rollouts(
     *,
     count: int | None = None,
     on_event: Event = _quiet,
-) -> list:
+) -> list[RolloutRecord]:
     """Store the random rollouts (Algorithm 2, line 3) the run does not have yet; returns all.
 
     ``count`` defaults to the task's J; rollout j draws from the random-rollout stream j.
@@ -148,47 +90,49 @@ def collect_random_rollouts(
     for index in range(random_done, count):
         rng = stream_rng(context.seed, Stream.RANDOM_ROLLOUT, index)
         result = interact(context, random_controller(context, rng), steps, rng)
-        _store_rollout(run, context, result, "random", -1)
-        on_event("random_rollout", {"index": index, "steps": int(result.length[0])})
+        run.append_rollout(rollout_record(context, result, -1))
+        on_event(
+            "random_rollout",
+            {
+                "index": index,
+                "steps": int(result.length[0]),
+                "interaction_s": run.experience().total,
+            },
+        )
     return [r for r in run.rollouts() if r.kind == "random"]
 
 
 def train(
     context: LearningContext, run: RunDirectory, *, on_event: Event = _quiet
-) -> list[dict[str, Any]]:
-    """Run (or resume) Algorithm 2 in ``run``; returns one summary row per policy search."""
+) -> list[SearchSummary]:
+    """Run (or resume) Algorithm 2 in ``run``; returns the summary of every policy search."""
     task = context.task
     collect_random_rollouts(context, run, on_event=on_event)
 
-    searches = run.group_names("searches")
-    summaries = [run.read_group(f"searches/{name}")["summary"] for name in searches]
-    policy = context.initial_policy()
-    horizon = context.initial_horizon
-    hyperparameters = None
-    inducing = None
-    if searches:
-        last = run.read_group(f"searches/{searches[-1]}")
-        policy = policy_from_group(last["policy"])
-        horizon = int(last["summary"]["next_horizon"])
-        hyperparameters = hyperparameters_from_group(last["model"])
-        inducing = last["model"].get("inducing_inputs")
+    done = run.search_indices()
+    summaries = run.search_summaries()
+    warm = WarmStart.initial(context)
+    if done:
+        warm = WarmStart.after(run.search(done[-1]))
         policy_rollouts = sum(1 for r in run.rollouts() if r.kind == "policy")
-        if policy_rollouts < len(searches):
-            _apply_policy(context, run, policy, len(searches) - 1, horizon, on_event)
+        if policy_rollouts < len(done):
+            _apply_policy(context, run, warm.policy, len(done) - 1, warm.horizon, on_event)
 
-    for search in range(len(searches), task.policy_searches):
+    for search in range(len(done), task.policy_searches):
         restarts = restarts_for_next_search(summaries, task)
-        summary, policy, dynamics_model, horizon = _one_search(
-            context, run, search, policy, horizon, hyperparameters, inducing, restarts, on_event
+        record, model = _one_search(context, run, search, warm, restarts, on_event)
+        warm = WarmStart(
+            record.policy,
+            record.summary.next_horizon,
+            model.hyperparameters,
+            getattr(model, "inducing_inputs", None),
         )
-        hyperparameters = dynamics_model.hyperparameters
-        inducing = getattr(dynamics_model, "inducing_inputs", None)
-        summaries.append(summary)
-        _apply_policy(context, run, policy, search, horizon, on_event)
+        summaries.append(record.summary)
+        _apply_policy(context, run, warm.policy, search, warm.horizon, on_event)
     return summaries
 
 
-def restarts_for_next_search(summaries: list[dict], task: Task) -> int:
+def restarts_for_next_search(summaries: list[SearchSummary], task: Task) -> int:
     """How many fresh restarts the next policy search runs besides its warm start.
 
     Fresh restarts guard against a search stuck far from the target. Once the previous search
@@ -198,20 +142,21 @@ def restarts_for_next_search(summaries: list[dict], task: Task) -> int:
     searches having kept the policy a search without restarts would have found.
     """
     optimizer = task.optimizer
-    if summaries and float(summaries[-1]["final_cost_mean"]) < task.horizon.grow_below:
+    if summaries and float(summaries[-1].final_cost_mean) < task.horizon.grow_below:
         return 0
     patience = optimizer.restart_patience
     if patience is not None and len(summaries) >= patience:
-        if all(int(summary["winner"]) == 0 for summary in summaries[-patience:]):
+        if all(int(summary.winner) == 0 for summary in summaries[-patience:]):
             return 0
     return optimizer.policy_restarts
 
 
 def _apply_policy(context, run, policy, search: int, horizon: int, on_event: Event) -> None:
+    """Algorithm 2, line 11: the trial of search ``search``'s policy, stored as the next rollout."""
     began = time.perf_counter()
     rng = stream_rng(context.seed, Stream.POLICY_ROLLOUT, search)
-    result = interact(context, make_controller(context, policy), horizon, rng)
-    index = _store_rollout(run, context, result, "policy", search)
+    result = interact(context, policy_controller(context, policy), horizon, rng)
+    index = run.append_rollout(rollout_record(context, result, search))
     length = int(result.length[0])
     cost = rollout_cost(context, result.states[0, : length + 1])
     on_event(
@@ -223,40 +168,92 @@ def _apply_policy(context, run, policy, search: int, horizon: int, on_event: Eve
             "incurred_cost": float(cost.sum()),
             "aborted": bool(result.aborted[0]),
             "seconds": time.perf_counter() - began,
+            "interaction_s": run.experience().total,
         },
     )
 
 
 def _one_search(
-    context,
-    run,
+    context: LearningContext,
+    run: RunDirectory,
     search: int,
-    policy,
-    horizon: int,
-    hyperparameters,
-    inducing,
+    warm: WarmStart,
     restarts: int,
-    on_event,
-):
-    task = context.task
-    stored = run.rollouts()
-    data = [(r.observed, r.actions) for r in stored]
-    inputs, targets = training_set(
-        data, context.learned_indices, context.angle_indices, context.first_order_hold
-    )
-    on_event("search_start", {"search": search, "n": len(inputs), "horizon": horizon})
+    on_event: Event,
+) -> tuple[SearchRecord, Any]:
+    """Algorithm 2, lines 5-9 for search ``search``: fit, search, predict, grow T; store it all.
 
+    Returns the stored record and the fitted dynamics model.
+    """
+    inputs, targets = training_set(
+        [(r.observed, r.actions) for r in run.rollouts()],
+        context.learned_indices,
+        context.angle_indices,
+        context.first_order_hold,
+    )
+    on_event("search_start", {"search": search, "n": len(inputs), "horizon": warm.horizon})
     began = time.perf_counter()
+    model, cold_refits = _fit_dynamics(context, search, inputs, targets, warm)
+    fit_seconds = time.perf_counter() - began
+    on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
+
+    dynamics, noise = context.propagation_model(model)
+    result = _search_policy(context, search, warm, restarts, dynamics, noise, on_event)
+    began = time.perf_counter()
+    prediction = Prediction.of(context.predict(warm.horizon, result.policy, dynamics, noise))
+    predict_seconds = time.perf_counter() - began
+
+    summary = SearchSummary(
+        search=search,
+        n=len(inputs),
+        sparse=isinstance(model, gp.SparseGPModel),
+        horizon=warm.horizon,
+        next_horizon=_next_horizon(context, warm.horizon, float(prediction.cost_mean[-1])),
+        objective=result.objective,
+        initial_objective=result.initial_objective,
+        predicted_V=float(prediction.cost_mean.sum()),
+        final_cost_mean=float(prediction.cost_mean[-1]),
+        final_cost_std=float(np.sqrt(max(float(prediction.cost_var[-1]), 0.0))),
+        gp_fit_seconds=fit_seconds,
+        policy_search_seconds=result.seconds,
+        prediction_seconds=predict_seconds,
+        iterations=result.iterations,
+        evaluations=result.evaluations,
+        recovered=result.recovered,
+        restarts=restarts,
+        winner=result.winner,
+    )
+    record = SearchRecord(
+        summary=summary,
+        model=StoredModel.of(model, cold_refits),
+        policy=result.policy,
+        prediction=prediction,
+        optimizer=OptimizerTrace(result.trace, result.restart_objectives, result.message),
+    )
+    run.write_search(record)
+    on_event("search_done", summary._asdict())
+    return record, model
+
+
+def _fit_dynamics(
+    context: LearningContext, search: int, inputs: np.ndarray, targets: np.ndarray, warm: WarmStart
+) -> tuple[Any, np.ndarray]:
+    """Algorithm 2, line 5: the dynamics GP on all transitions so far, warm-started from the
+    previous search's hyperparameters; FITC sparse above the task's threshold (section 3.8.1).
+
+    Returns the model and the outputs whose fit was redone from a cold start.
+    """
+    task = context.task
     model = gp.fit(
         inputs,
         targets,
         seed=int(stream_rng(context.seed, Stream.GP_FIT, search).integers(2**31)),
-        init=hyperparameters,
+        init=warm.hyperparameters,
         **task.model.fit_options(),
         max_iterations=task.optimizer.gp_iterations,
     )
     cold_refits = np.asarray(model.fit_info.cold_refits, dtype=np.int64)
-    sparse = task.model.sparse
+    sparse, inducing = task.model.sparse, warm.inducing_inputs
     if len(inputs) > max(sparse.threshold, sparse.inducing_points):
         # Section 3.8.1: the full GP's hyperparameters, inducing inputs optimised (Algorithm 5),
         # warm-started from the previous search's inducing inputs.
@@ -266,23 +263,33 @@ def _one_search(
             rng=stream_rng(context.seed, Stream.SPARSE_FIT, search),
             init_inducing=None if inducing is None else np.asarray(inducing),
         )
-    fit_seconds = time.perf_counter() - began
-    on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
+    return model, cold_refits
 
-    dynamics = dynamics_predictive(model)
-    noise = measurement_variance(model, context.setup.propagated_dim)
-    start_means, start_covs = context.start_components()
+
+def _search_policy(
+    context: LearningContext,
+    search: int,
+    warm: WarmStart,
+    restarts: int,
+    dynamics,
+    noise: np.ndarray,
+    on_event: Event,
+) -> SearchResult:
+    """Algorithm 2, lines 6-8: minimise V (3.25) over the policy parameters from the warm start
+    and ``restarts`` fresh initial policies, under the fitted dynamics."""
+    task = context.task
 
     def progress(iteration: int, value: float) -> None:
         on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
 
     restarts_rng = stream_rng(context.seed, Stream.POLICY_RESTARTS, search)
     restart_policies = tuple(context.initial_policy(restarts_rng) for _ in range(restarts))
-    result = search_policy(
+    start_means, start_covs = context.start_components()
+    return search_policy(
         context.setup,
-        horizon,
+        warm.horizon,
         float(task.cost.exploration),
-        policy,
+        warm.policy,
         context.policy_config,
         dynamics,
         start_means,
@@ -293,55 +300,11 @@ def _one_search(
         measurement_var=noise,
         on_iteration=progress,
     )
-    policy = result.policy
 
-    began = time.perf_counter()
-    prediction = context.predict(horizon, policy, dynamics, noise)
-    predict_seconds = time.perf_counter() - began
-    cost_mean = np.asarray(prediction.cost_mean)
-    final_cost = float(cost_mean[-1])
-    next_horizon = horizon
-    if final_cost < task.horizon.grow_below and horizon < context.max_horizon:
-        next_horizon = context.grown_horizon(horizon)
 
-    summary = {
-        "search": search,
-        "n": len(inputs),
-        "sparse": isinstance(model, gp.SparseGPModel),
-        "horizon": horizon,
-        "next_horizon": next_horizon,
-        "objective": result.objective,
-        "initial_objective": result.initial_objective,
-        "predicted_V": float(cost_mean.sum()),
-        "final_cost_mean": final_cost,
-        "final_cost_std": float(np.sqrt(max(float(prediction.cost_var[-1]), 0.0))),
-        "gp_fit_seconds": fit_seconds,
-        "policy_search_seconds": result.seconds,
-        "prediction_seconds": predict_seconds,
-        "iterations": result.iterations,
-        "evaluations": result.evaluations,
-        "recovered": result.recovered,
-        "restarts": restarts,
-        "winner": result.winner,
-    }
-    run.write_group(
-        f"searches/{search:03d}",
-        {
-            "summary": summary,
-            "model": {**model_group(model), "cold_refits": cold_refits},
-            "policy": policy_group(policy),
-            "prediction": {
-                "state_mean": np.asarray(prediction.state_mean),
-                "state_cov": np.asarray(prediction.state_cov),
-                "cost_mean": cost_mean,
-                "cost_var": np.asarray(prediction.cost_var),
-            },
-            "optimizer": {
-                "objective": result.trace,
-                "restart_objectives": result.restart_objectives,
-                "message": result.message,
-            },
-        },
-    )
-    on_event("search_done", summary)
-    return summary, policy, model, next_horizon
+def _next_horizon(context: LearningContext, horizon: int, final_cost: float) -> int:
+    """Algorithm 2, line 9: T grows once the predicted cost at the horizon is below the task's
+    ``grow_below``, up to the maximum horizon."""
+    if final_cost < context.task.horizon.grow_below and horizon < context.max_horizon:
+        return context.grown_horizon(horizon)
+    return horizon

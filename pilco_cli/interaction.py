@@ -1,0 +1,132 @@
+"""Interaction with the (simulated) system: controllers applied from x_0 ~ p(x_0), the task's abort
+test, and the cost the system incurred.
+
+Used alike by the learning loop (Algorithm 2: random rollouts, line 3; trials, line 11) and by the
+evaluation (Algorithm 3: many test rollouts in one vectorised batch). A controller maps measured
+system states (B, D_sys) and the step t to actions (B, F).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+
+import numpy as np
+
+from pilco_cli.context import LearningContext
+from pilco_cli.learn.data import policy_features
+from pilco_cli.policies import policy_actions
+from pilco_cli.record import RolloutRecord
+from pilco_cli.systems.integrate import Rollouts, simulate
+
+Controller = Callable[[np.ndarray, int], np.ndarray]
+
+
+def policy_controller(context: LearningContext, policy) -> Controller:
+    """The deterministic policy pi(x) (3.7) on measured system states (B, D_sys) -> (B, F)."""
+    learned = list(context.learned_indices)
+
+    def controller(observed: np.ndarray, t: int) -> np.ndarray:
+        features = policy_features(np.asarray(observed)[:, learned], context.angle_indices)
+        return np.asarray(policy_actions(policy, context.policy_config, features))
+
+    return controller
+
+
+def random_controller(context: LearningContext, rng: np.random.Generator) -> Controller:
+    """Actions drawn uniformly from [-u_max, u_max] at every step (Algorithm 2, line 3)."""
+    u_max = context.u_max
+
+    def controller(observed: np.ndarray, t: int) -> np.ndarray:
+        return rng.uniform(-u_max, u_max, size=(observed.shape[0], u_max.size))
+
+    return controller
+
+
+def abort_condition(context: LearningContext):
+    """The task's abort test on true states (B, D_sys) -> (B,) bool, or None."""
+    limits = context.task.evaluation.abort_limits(context.system.layout)
+    if not limits:
+        return None
+    indices = np.array([index for index, _ in limits])
+    bounds = np.array([bound for _, bound in limits])
+
+    def abort(states: np.ndarray) -> np.ndarray:
+        return np.any(np.abs(states[:, indices]) > bounds, axis=1)
+
+    return abort
+
+
+def interact(
+    context: LearningContext,
+    controller: Controller,
+    steps: int,
+    rng: np.random.Generator,
+    count: int = 1,
+) -> Rollouts:
+    """Apply a controller to the simulated system from x_0 ~ p(x_0) (Algorithm 2, line 11)."""
+    x0 = rng.multivariate_normal(context.system_initial_mean, context.system_initial_cov, count)
+    return simulate(
+        context.system,
+        context.params,
+        x0,
+        controller,
+        steps,
+        context.dt,
+        context.task.control.hold,
+        np.asarray(context.task.measurement_noise, dtype=np.float64),
+        rng,
+        abort=abort_condition(context),
+    )
+
+
+def rollout_record(context: LearningContext, rollouts: Rollouts, search: int) -> RolloutRecord:
+    """The first rollout of a batch as the run records it, cut at its length (after an abort);
+    ``search`` is the policy search whose policy acted, -1 for random actions."""
+    length = int(rollouts.length[0])
+    return RolloutRecord(
+        states=rollouts.states[0, : length + 1],
+        observed=rollouts.observed[0, : length + 1],
+        actions=rollouts.actions[0, :length],
+        kind="random" if search == -1 else "policy",
+        policy_search=search,
+        dt=context.dt,
+        aborted=bool(rollouts.aborted[0]),
+    )
+
+
+def rollout_cost(context: LearningContext, states: np.ndarray) -> np.ndarray:
+    """The incurred immediate cost c(x) (3.18 or 3.29) of system states (..., D_sys)."""
+    from pilco_cli.costs import immediate_cost
+
+    setup = context.setup
+    x = states[:, list(context.learned_indices)]
+    return np.asarray(
+        immediate_cost(
+            setup.cost_kind,
+            x,
+            np.asarray(setup.cost_angle_combinations).reshape(-1, setup.state_dim),
+            setup.cost_j_indices,
+            np.asarray(setup.cost_C),
+            np.asarray(setup.cost_j_target),
+            setup.cost_width,
+        )
+    )
+
+
+def incurred_distance_and_cost(
+    context: LearningContext, rollouts: Rollouts
+) -> tuple[np.ndarray, np.ndarray]:
+    """Tip distance (R, T+1) and immediate cost (R, T+1) of simulated rollouts: after an abort the
+    distance is NaN and the cost is 1, the saturating cost's maximum (a fallen system keeps paying
+    the full cost for the rest of the horizon)."""
+    states = np.asarray(rollouts.states)
+    count, length = states.shape[:2]
+    valid = np.arange(length)[None, :] <= np.asarray(rollouts.length)[:, None]
+    distance = np.full((count, length), np.nan)
+    cost = np.ones((count, length))
+    flat_states = np.where(valid[..., None], states, 0.0).reshape(-1, states.shape[-1])
+    distance_all = context.system.tip_distance(flat_states, context.params).reshape(count, -1)
+    cost_all = rollout_cost(context, flat_states).reshape(count, -1)
+    distance[valid] = distance_all[valid]
+    cost[valid] = cost_all[valid]
+    return distance, cost
