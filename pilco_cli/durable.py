@@ -19,6 +19,12 @@ Locking: the first write (or :meth:`RunFiles.acquire_lock`) takes an exclusive `
 so a lock left by a killed process is stale and ignored. Readers need no lock: each read opens the
 current ``run.h5`` and sees one committed state (or, inside :meth:`RunFiles.snapshot`, one state
 for all reads).
+
+Integrity: files are written in :data:`~pilco_cli.h5tree.LIBVER`'s format with every group sealed
+(:mod:`pilco_cli.h5tree`); reads verify what they read (``checksums``) and turn anything that fails
+(a checksum, or an h5py error from a damaged file) into :class:`DamagedRun`, one line for the
+user. A damaged file is never modified: :meth:`RunFiles.rebuild` writes a new one from the parts
+that are intact, after :meth:`RunFiles.keep_damaged_copy`.
 """
 
 from __future__ import annotations
@@ -26,10 +32,10 @@ from __future__ import annotations
 import contextlib
 import fcntl
 import os
-import re
 import shutil
 import time
 from collections.abc import Callable, Iterator, Mapping
+from datetime import UTC, datetime
 from pathlib import Path
 from typing import Any
 
@@ -47,13 +53,32 @@ from pilco_cli.h5tree import (
     read_tree,
     write_complete_group,
 )
+from pilco_cli.integrity import CHECKSUM, LIBVER, describe, verify_group
+from pilco_cli.staging import remove_stale_staging, rename_into_place
 
 RUN_FILE = "run.h5"
 TASK_FILE = "task.yaml"
 LOCK_FILE = "run.lock"
 TEMP_SUFFIX = ".tmp"
+DAMAGED_SUFFIX = ".damaged-"
 LOCK_PATIENCE_S = 0.2
-_STAGING = re.compile(r"^\..+\.creating-\d+$")
+
+
+class DamagedRun(PilcoUserError):
+    """A part of ``run.h5`` that fails its checksum or cannot be read (``part``: its path)."""
+
+    def __init__(self, path: Path, part: str, detail: str) -> None:
+        self.part = part
+        super().__init__(
+            f"{RUN_FILE} is damaged: {part or 'the file'} {detail}",
+            str(path),
+            f"`pilco check {path}` lists what is intact; `pilco train --resume {path}` continues "
+            f"from the last intact step, or restore {RUN_FILE} from a copy",
+        )
+
+
+class MissingGroup(KeyError):
+    """No complete group at the path asked for (not damage: the run does not have it)."""
 
 
 class RunFiles:
@@ -63,6 +88,7 @@ class RunFiles:
         self.path = Path(path)
         self._lock_file: Any = None
         self._snapshot: h5py.File | None = None
+        self.checksums = True  # whether reads verify checksums (False: a layout 1 file)
 
     # ---- creating -------------------------------------------------------------------------------
 
@@ -80,7 +106,7 @@ class RunFiles:
         staging = final.parent / f".{final.name}.creating-{os.getpid()}"
         try:
             final.parent.mkdir(parents=True, exist_ok=True)
-            _remove_stale_staging(final.parent)
+            remove_stale_staging(final.parent, LOCK_FILE)
             shutil.rmtree(staging, ignore_errors=True)  # ours by pid, so left by a dead process
             staging.mkdir()
         except OSError as error:
@@ -93,11 +119,11 @@ class RunFiles:
         try:
             files.acquire_lock()
             write_text_durably(staging / TASK_FILE, text)
-            with h5py.File(staging / RUN_FILE, "w") as handle:
+            with h5py.File(staging / RUN_FILE, "w", libver=LIBVER) as handle:
                 populate(handle)
             fsync_path(staging / RUN_FILE)
             fsync_path(staging)
-            final = _rename_into_place(staging, final, auto)
+            final = rename_into_place(staging, final, auto)
         except BaseException:
             files.close()
             shutil.rmtree(staging, ignore_errors=True)
@@ -158,12 +184,16 @@ class RunFiles:
 
         (Outside, each read opens the file anew and may see a newer state than the read before.)
         """
-        with h5py.File(self.path / RUN_FILE, "r") as handle:
-            self._snapshot = handle
-            try:
-                yield self
-            finally:
-                self._snapshot = None
+        try:
+            handle = h5py.File(self.path / RUN_FILE, "r")
+        except Exception as error:
+            raise self._damaged(error, "") from None
+        self._snapshot = handle
+        try:
+            yield self
+        finally:
+            self._snapshot = None
+            handle.close()
 
     def read_text(self) -> str:
         """``task.yaml`` exactly as written."""
@@ -171,32 +201,38 @@ class RunFiles:
             return handle.read()
 
     def attributes(self) -> dict:
-        """The root attributes of ``run.h5`` as Python values."""
+        """The root attributes of ``run.h5`` as Python values (without its checksum)."""
         with self._read() as handle:
-            return attributes_of(handle)
+            return _given_attributes(handle)
 
     def read_group(self, path: str) -> dict:
         """The nested dict of datasets below the complete group ``path`` (arrays as NumPy).
 
         Every group of the record is read here (the one place where stored data is read).
         """
-        with self._read() as handle:
-            return read_tree(self._complete_group(handle, path))
+        with self._read(path) as handle:
+            return read_tree(self._complete_group(handle, path), self.checksums)
 
     def group_attributes(self, path: str) -> dict:
         """The attributes given to :meth:`write_group` for the complete group ``path``."""
-        with self._read() as handle:
+        with self._read(path) as handle:
             return _given_attributes(self._complete_group(handle, path))
 
     def read_children(self, path: str) -> list[tuple[str, dict, dict]]:
         """``(name, datasets, attributes)`` of every complete child group of ``path``, in the
         order of :func:`~pilco_cli.h5tree.complete_children`; empty if ``path`` is missing."""
-        with self._read() as handle:
+        with self._read(path) as handle:
             container = find_complete_group(handle, normalise_path(path))
             if container is None:
                 return []
+            if self.checksums:
+                verify_group(container)
             return [
-                (name, read_tree(container[name]), _given_attributes(container[name]))
+                (
+                    name,
+                    read_tree(container[name], self.checksums),
+                    _given_attributes(container[name]),
+                )
                 for name in complete_children(container)
             ]
 
@@ -208,8 +244,10 @@ class RunFiles:
     def group_names(self, path: str) -> list[str]:
         """Sorted names of the complete child groups of ``path`` ("" is the root); KeyError if
         ``path`` is not a complete group."""
-        with self._read() as handle:
+        with self._read(path) as handle:
             group = handle if normalise_path(path) == "" else self._complete_group(handle, path)
+            if self.checksums:
+                verify_group(group)
             return complete_children(group)
 
     # ---- writing --------------------------------------------------------------------------------
@@ -223,8 +261,9 @@ class RunFiles:
         if key == "":
             raise ValueError("cannot write the root group")
         attrs = dict(attrs or {})
-        if COMPLETE in attrs:
-            raise ValueError(f"attribute name {COMPLETE!r} is reserved")
+        for reserved in (COMPLETE, CHECKSUM):
+            if reserved in attrs:
+                raise ValueError(f"attribute name {reserved!r} is reserved")
         check_tree(tree)
         self.acquire_lock()
         with h5py.File(self.path / RUN_FILE, "r") as handle:  # the current file, not a snapshot
@@ -238,44 +277,100 @@ class RunFiles:
         """Build ``run.h5.tmp`` = ``run.h5`` with ``edit`` applied and swap it in atomically.
 
         ``replacing`` names a path left out of the copy (repacking the file), which ``edit`` may
-        then rewrite; otherwise the copy is a plain byte copy.
+        then rewrite; otherwise the copy is a plain byte copy. Refused for a file without
+        checksums (a layout 1 file is rebuilt first: :meth:`rebuild`).
         """
-        self.acquire_lock()
+        if not self.checksums:
+            raise ValueError(f"{self.path / RUN_FILE} has no checksums: rebuild it first")
         current = self.path / RUN_FILE
-        temporary = self.path / (RUN_FILE + TEMP_SUFFIX)
-        try:
+
+        def build(temporary: Path) -> None:
             if replacing is None:
                 shutil.copyfile(current, temporary)
-                with h5py.File(temporary, "r+") as handle:
+                with h5py.File(temporary, "r+", libver=LIBVER) as handle:
                     edit(handle)
             else:
-                with h5py.File(current, "r") as source, h5py.File(temporary, "w") as target:
+                with (
+                    h5py.File(current, "r") as source,
+                    h5py.File(temporary, "w", libver=LIBVER) as target,
+                ):
                     copy_except(source, target, replacing)
                     edit(target)
+
+        self._swap_in(build)
+
+    def rebuild(self, build: Callable[[h5py.File, h5py.File], None]) -> None:
+        """Write a new ``run.h5`` by ``build(current, new)`` (the current file open for reading, a
+        new empty one for writing) and swap it in atomically; the current file is not modified."""
+        current = self.path / RUN_FILE
+
+        def write(temporary: Path) -> None:
+            with (
+                h5py.File(current, "r") as source,
+                h5py.File(temporary, "w", libver=LIBVER) as target,
+            ):
+                build(source, target)
+
+        self._swap_in(write)
+        self.checksums = True
+
+    def keep_damaged_copy(self) -> Path:
+        """Keep the current ``run.h5`` as ``run.h5.damaged-<UTC stamp>`` (a hard link where the file
+        system allows it, else a copy) before a rebuild replaces it; returns its path."""
+        stamp = datetime.now(UTC).strftime("%Y%m%dT%H%M%S.%fZ")
+        kept = self.path / f"{RUN_FILE}{DAMAGED_SUFFIX}{stamp}"
+        try:
+            os.link(self.path / RUN_FILE, kept)
+        except OSError:
+            shutil.copy2(self.path / RUN_FILE, kept)
+        fsync_path(self.path)
+        return kept
+
+    def _swap_in(self, write: Callable[[Path], None]) -> None:
+        """``write`` the temporary file, fsync it, rename it over ``run.h5``, fsync the folder."""
+        self.acquire_lock()
+        temporary = self.path / (RUN_FILE + TEMP_SUFFIX)
+        try:
+            write(temporary)
             fsync_path(temporary)
         except BaseException:
             temporary.unlink(missing_ok=True)
             raise
-        os.replace(temporary, current)
+        os.replace(temporary, self.path / RUN_FILE)
         fsync_path(self.path)
 
     # ---- internals ------------------------------------------------------------------------------
 
-    def _read(self) -> contextlib.AbstractContextManager[h5py.File]:
-        if self._snapshot is not None:
-            return contextlib.nullcontext(self._snapshot)
-        return h5py.File(self.path / RUN_FILE, "r")
+    @contextlib.contextmanager
+    def _read(self, part: str = "") -> Iterator[h5py.File]:
+        """The snapshot's handle or the current file, opened for reading; whatever a damaged file
+        raises while it is read becomes :class:`DamagedRun` (a missing group stays KeyError)."""
+        try:
+            if self._snapshot is not None:
+                yield self._snapshot
+            else:
+                with h5py.File(self.path / RUN_FILE, "r") as handle:
+                    yield handle
+        except MissingGroup:
+            raise
+        except Exception as error:  # h5py raises many types for a damaged file
+            raise self._damaged(error, part) from None
+
+    def _damaged(self, error: Exception, part: str) -> DamagedRun:
+        where, detail = describe(error)
+        return DamagedRun(self.path, where or normalise_path(part), detail)
 
     def _complete_group(self, handle: h5py.File, path: str) -> h5py.Group:
         group = find_complete_group(handle, normalise_path(path))
         if group is None:
-            raise KeyError(f"no complete group {path!r} in {self.path / RUN_FILE}")
+            raise MissingGroup(f"no complete group {path!r} in {self.path / RUN_FILE}")
         return group
 
 
 def _given_attributes(group: h5py.Group) -> dict:
     attributes = attributes_of(group)
     attributes.pop(COMPLETE, None)
+    attributes.pop(CHECKSUM, None)
     return attributes
 
 
@@ -296,60 +391,3 @@ def write_text_durably(path: Path, text: str) -> None:
         handle.write(text)
         handle.flush()
         os.fsync(handle.fileno())
-
-
-def _rename_into_place(staging: Path, final: Path, auto: bool) -> Path:
-    """Rename the assembled run to ``final`` (or ``final-2``, ... for automatic names)."""
-    candidate, attempt = final, 1
-    while True:
-        if candidate.is_dir() and not any(candidate.iterdir()):
-            with contextlib.suppress(OSError):  # taking over an empty directory
-                os.rename(staging, candidate)
-                return candidate
-        elif not candidate.exists() and not candidate.is_symlink():
-            try:
-                os.rename(staging, candidate)
-                return candidate
-            except OSError:
-                pass  # created by someone else in the meantime
-        if not auto:
-            raise PilcoUserError(
-                "already exists; refusing to overwrite it",
-                str(final),
-                "choose another run directory, or delete that one if it is not needed",
-            )
-        attempt += 1
-        candidate = final.with_name(f"{final.name}-{attempt}")
-
-
-def _process_exists(pid: int) -> bool:
-    """Whether a process with this id exists on this machine (signal 0 probes without sending)."""
-    try:
-        os.kill(pid, 0)
-    except ProcessLookupError:
-        return False
-    except PermissionError:
-        return True
-    return True
-
-
-def _remove_stale_staging(parent: Path) -> None:
-    """Remove half-created runs of killed processes (``.<name>.creating-<pid>``).
-
-    A staging directory whose lock is free is stale. One without a lock file was left by a process
-    killed between making the directory and locking it: it is stale once its pid is gone (a live
-    pid may be a creator inside that window, so it is left alone).
-    """
-    for entry in parent.iterdir():
-        if not _STAGING.match(entry.name):
-            continue
-        if not (entry / LOCK_FILE).is_file():
-            if entry.is_dir() and not _process_exists(int(entry.name.rsplit("-", 1)[1])):
-                shutil.rmtree(entry, ignore_errors=True)
-            continue
-        with open(entry / LOCK_FILE, "a+", encoding="utf-8") as lock_file:
-            try:
-                fcntl.flock(lock_file.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-            except BlockingIOError:
-                continue
-            shutil.rmtree(entry, ignore_errors=True)

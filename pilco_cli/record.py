@@ -2,14 +2,15 @@
 
 This module is the one place that knows the groups, datasets and attributes of ``run.h5``; the run
 directory (:mod:`pilco_cli.store`) reads and writes these records, and everybody else works with
-the records. Layout (``layout_version`` 1):
+the records. Layout (``layout_version`` 2):
 
 - root attributes ``pilco_version`` (str), ``task`` (str), ``seed`` (int), ``created`` (UTC ISO
   8601, e.g. ``2025-01-31T12:00:00Z``), ``layout_version`` (int), ``software`` (str, the Python
   and numerical library versions the run was created with) and ``cpus`` (int, the CPUs the
   creating process could use: XLA and OpenBLAS size their thread pools by them, which changes the
-  last digits of the policy search); the last two are absent in runs made before they were
-  recorded;
+  last digits of the policy search), the last two absent in runs made before they were recorded;
+  ``task_fingerprint`` (str, :func:`task_fingerprint` of ``task.yaml``, checked whenever the run
+  is opened);
 - ``/rollouts/NNN/`` (NNN = 000, 001, ...), one group per interaction with the system, in order
   (:class:`RolloutRecord`): datasets ``states`` (steps+1, D) true noise-free states in the system's
   own coordinates (angles unwrapped), ``observed`` (steps+1, D) as measured, ``actions`` (steps, F)
@@ -25,8 +26,11 @@ the records. Layout (``layout_version`` 1):
   the run by a change that leaves every stored result as it is: datasets ``reason``,
   ``previous_task_yaml`` and ``task_yaml``.
 
-Every group carries ``complete = True`` once written (:mod:`pilco_cli.h5tree`). Strings are
-variable-length UTF-8, numbers 0-d datasets, arrays as they are.
+Every group carries ``complete = True`` once written (:mod:`pilco_cli.h5tree`) and a
+``checksum`` (:mod:`pilco_cli.integrity`); arrays carry HDF5's Fletcher-32 filter. Strings are
+variable-length UTF-8, numbers 0-d datasets, arrays as they are. Layout 1 is layout 2 without
+checksums, filters or fingerprint (the HDF5 1.8 format): it is read as it is, unverified, and
+rebuilt as layout 2 before it is written to.
 
 Derived quantities of the record (the interaction time before a search, the total interaction,
 the trials a search learned from) are computed here once, by :class:`Experience`.
@@ -34,14 +38,17 @@ the trials a search learned from) are computed here once, by :class:`Experience`
 
 from __future__ import annotations
 
+import hashlib
 import json
 from dataclasses import dataclass
 from typing import Any, NamedTuple
 
 import numpy as np
 
-LAYOUT_VERSION = 1
+LAYOUT_VERSION = 2
+UNVERIFIED_LAYOUT = 1  # read as it is, rebuilt as LAYOUT_VERSION before it is written to
 ROOT_ATTRIBUTES = ("pilco_version", "task", "seed", "created", "layout_version")
+FINGERPRINT = "task_fingerprint"
 ROLLOUTS = "rollouts"
 SEARCHES = "searches"
 EVALUATION = "evaluation"
@@ -59,8 +66,13 @@ def member_path(container: str, index: int) -> str:
     return f"{container}/{group_name(index)}"
 
 
+def task_fingerprint(task_yaml: str) -> str:
+    """The fingerprint of a task file's text as stored: the SHA-256 (hex) of its UTF-8 bytes."""
+    return hashlib.sha256(task_yaml.encode("utf-8")).hexdigest()
+
+
 def root_attributes(
-    pilco_version: str, task: str, seed: int, created: str, software: str, cpus: int
+    pilco_version: str, task: str, seed: int, created: str, software: str, cpus: int, task_yaml: str
 ) -> dict[str, Any]:
     """The root attributes of a new run (module docstring), in the order they are written."""
     return {
@@ -71,6 +83,7 @@ def root_attributes(
         "layout_version": LAYOUT_VERSION,
         "software": software,
         "cpus": cpus,
+        FINGERPRINT: task_fingerprint(task_yaml),
     }
 
 

@@ -10,6 +10,11 @@ A run directory ``runs/<task-name>-<UTC stamp>/`` (or a path the user gives) hol
 evaluation, amendments) and nothing else; how its files stay valid when a process is killed at any
 moment, and how one writer at a time is enforced, is :mod:`pilco_cli.durable`'s (every write is an
 atomic replacement of ``run.h5``; readers need no lock).
+
+Opening a run checks all of it (:func:`pilco_cli.check.inspect`): a damaged ``run.h5`` or a
+``task.yaml`` that is not the run's task is refused with one line, except that a resume
+(``drop_damaged``) first rebuilds the file from its intact steps, keeping the damaged one beside
+it. A layout 1 file is rebuilt as layout 2 before anything is written to it.
 """
 
 from __future__ import annotations
@@ -26,15 +31,16 @@ from pathlib import Path
 import h5py
 
 from pilco_cli import __version__
-from pilco_cli.durable import RUN_FILE, TASK_FILE, RunFiles
-from pilco_cli.errors import PilcoUserError
-from pilco_cli.h5tree import complete_children, write_complete_group
+from pilco_cli.check import RunCheck, inspect, require_run_files
+from pilco_cli.durable import TASK_FILE, TEMP_SUFFIX, RunFiles, fsync_path, write_text_durably
+from pilco_cli.h5tree import complete_children, copy_verbatim, differences, write_complete_group
+from pilco_cli.integrity import CHECKSUM, seal, seal_tree
 from pilco_cli.record import (
     AMENDMENTS,
     EVALUATION,
+    FINGERPRINT,
     LAYOUT_VERSION,
     ROLLOUTS,
-    ROOT_ATTRIBUTES,
     SEARCHES,
     Amendment,
     EvaluationRecord,
@@ -44,6 +50,7 @@ from pilco_cli.record import (
     SearchSummary,
     member_path,
     root_attributes,
+    task_fingerprint,
 )
 
 SOFTWARE_PACKAGES = ("numpy", "scipy", "jax", "jaxlib", "h5py")
@@ -77,6 +84,7 @@ class RunDirectory:
 
     def __init__(self, files: RunFiles) -> None:
         self.files = files  # the durable files; generic group access for tests and benchmarks
+        self.recovered: str | None = None  # what opening dropped from a damaged file, in words
 
     @property
     def path(self) -> Path:
@@ -109,6 +117,7 @@ class RunDirectory:
             now.strftime("%Y-%m-%dT%H:%M:%SZ"),
             software_versions(),
             usable_cpus(),
+            task_yaml,
         )
 
         def populate(handle: h5py.File) -> None:
@@ -116,50 +125,90 @@ class RunDirectory:
                 handle.attrs[name] = value
             handle.create_group(ROLLOUTS)
             handle.create_group(SEARCHES)
+            seal_tree(handle)
 
         return cls(RunFiles.create(path, auto=auto, text=task_yaml, populate=populate))
 
     @classmethod
-    def open(cls, path: Path, *, write: bool = False) -> RunDirectory:
+    def open(cls, path: Path, *, write: bool = False, drop_damaged: bool = False) -> RunDirectory:
         """Open an existing run; with ``write`` take the write lock now instead of at first write.
 
-        Raises PilcoUserError if ``path`` is missing, not a run directory, unreadable, or written
-        with another ``layout_version`` than this version reads.
+        Raises PilcoUserError if ``path`` is missing or not a run directory, if ``run.h5`` is
+        damaged or of another ``layout_version`` than this version reads, or if ``task.yaml`` is
+        not the run's task. With ``write`` and ``drop_damaged`` (a resume), a damaged file whose
+        root and task are intact is rebuilt from its intact steps instead (``recovered`` says
+        what was dropped); with ``write``, a layout 1 file is rebuilt as layout 2.
         """
-        run = cls(RunFiles(Path(path).absolute()))
-        fix = "give the directory of a run made by `pilco train`"
-        if not run.path.is_dir():
-            what = "no such directory" if not run.path.exists() else "not a directory"
-            raise PilcoUserError(f"{what}; expected a run directory", str(path), fix)
-        for name in (RUN_FILE, TASK_FILE):
-            if not (run.path / name).is_file():
-                raise PilcoUserError(f"not a run directory (no {name})", str(path), fix)
+        run = cls(RunFiles(require_run_files(path)))
         if write:
             run.files.acquire_lock()
         elif run.files.try_lock():  # nobody is writing: clean up after a killed writer
             run.close()
         try:
-            attributes = run.attributes()
-        except OSError as error:
+            run._check(inspect(run.path), write, drop_damaged)
+        except BaseException:
             run.close()
-            raise PilcoUserError(
-                f"{RUN_FILE} cannot be read as HDF5 ({error})", str(path), fix
-            ) from None
-        missing = [name for name in ROOT_ATTRIBUTES if name not in attributes]
-        if missing:
-            run.close()
-            raise PilcoUserError(
-                f"not a run directory ({RUN_FILE} lacks {', '.join(missing)})", str(path), fix
-            )
-        if attributes["layout_version"] != LAYOUT_VERSION:
-            run.close()
-            raise PilcoUserError(
-                f"{RUN_FILE} has layout_version {attributes['layout_version']}, this pilco "
-                f"{__version__} reads layout_version {LAYOUT_VERSION} only",
-                str(path),
-                "open it with the pilco version that wrote it",
-            )
+            raise
         return run
+
+    def _check(self, found: RunCheck, write: bool, drop_damaged: bool) -> None:
+        """Act on what :func:`~pilco_cli.check.inspect` found (see :meth:`open`)."""
+        if found.pending_task is not None and (write or self.files.try_lock()):
+            self._replace_task_file(found.pending_task)  # finish the stopped amendment
+            found.pending_task = None
+            if not write:
+                self.close()
+        steps = found.intact_steps() if write and drop_damaged else None
+        if found.fatal or found.fingerprint or (found.damaged() and steps is None):
+            raise found.refusal()
+        self.files.checksums = found.verified
+        if found.damaged():
+            kept = self.files.keep_damaged_copy()
+            self._rebuild(found, steps.paths())
+            self.recovered = (
+                f"{self.path}: {found.refusal().what.split('; intact')[0]}; dropped "
+                f"{steps.dropped}; the damaged file is kept as {kept.name}"
+            )
+        elif write and not found.verified:
+            self._rebuild(found, [part.path for part in found.parts() if not part.problem])
+
+    def _rebuild(self, found: RunCheck, keep: list[str]) -> None:
+        """Write ``run.h5`` anew in this layout from the record groups ``keep`` of the current
+        file, value for value (compared with the current file before the swap); amendments are
+        renumbered from 000 if some were left out."""
+        amendments = [path for path in keep if path.startswith(AMENDMENTS + "/")]
+        target_of = {path: member_path(AMENDMENTS, i) for i, path in enumerate(amendments)}
+        text = self.task_yaml()
+
+        def build(source: h5py.File, target: h5py.File) -> None:
+            for name in (ROLLOUTS, SEARCHES) + ((AMENDMENTS,) if amendments else ()):
+                target.create_group(name)
+            for path in keep:
+                copied = target.create_group(target_of.get(path, path))
+                copy_verbatim(source[path], copied)
+                mismatch = differences(source[path], copied, (CHECKSUM,))
+                if mismatch:
+                    raise RuntimeError(f"rebuilding {self.path}: {mismatch[0]} was not copied")
+            for name, value in source.attrs.items():
+                if name != CHECKSUM:
+                    target.attrs[name] = value
+            target.attrs["layout_version"] = LAYOUT_VERSION
+            target.attrs[FINGERPRINT] = task_fingerprint(text)
+            for name in target:
+                seal(target[name])
+            seal(target)
+
+        self.files.rebuild(build)
+        rebuilt = inspect(self.path)
+        if rebuilt.fatal or rebuilt.fingerprint or rebuilt.damaged():
+            raise RuntimeError(f"rebuilding {self.path} left {rebuilt.refusal().what}")
+
+    def _replace_task_file(self, text: str) -> None:
+        """Swap ``text`` in as ``task.yaml`` atomically (write lock held)."""
+        temporary = self.task_file.with_name(TASK_FILE + TEMP_SUFFIX)
+        write_text_durably(temporary, text)
+        os.replace(temporary, self.task_file)
+        fsync_path(self.path)
 
     def close(self) -> None:
         """Release the write lock if this object holds it (reading stays possible)."""
@@ -210,6 +259,7 @@ class RunDirectory:
         differs from the stored rollouts'.
         """
         rollout = rollout.checked()
+        self._writable()
         result: list[int] = []
 
         def add(handle: h5py.File) -> None:
@@ -256,6 +306,7 @@ class RunDirectory:
 
     def write_search(self, search: SearchRecord) -> None:
         """Store (or replace) ``/searches/NNN`` for the record's search index NNN."""
+        self._writable()
         self.files.write_group(member_path(SEARCHES, search.index), search.tree())
 
     # ---- evaluation and amendments ----------------------------------------------------------
@@ -269,6 +320,7 @@ class RunDirectory:
 
     def write_evaluation(self, evaluation: EvaluationRecord) -> None:
         """Write ``/evaluation/`` (replacing an earlier evaluation) in one atomic step."""
+        self._writable()
         self.files.write_group(EVALUATION, evaluation.tree())
 
     def amendments(self) -> list[Amendment]:
@@ -276,8 +328,37 @@ class RunDirectory:
         return [Amendment.from_tree(tree) for _, tree, _ in self.files.read_children(AMENDMENTS)]
 
     def append_amendment(self, amendment: Amendment) -> None:
-        """Record a change of the task file as the next ``/amendments/NNN`` (the caller swaps the
-        task file in afterwards, and is responsible for the change leaving every result as it is).
+        """Record a change of the task file as the next ``/amendments/NNN``, with the fingerprint
+        of ``amendment.task_yaml`` in the same commit. The caller swaps the task file in
+        afterwards (a run opened in between finishes the swap: :meth:`open`), and is responsible
+        for the change leaving every result as it is.
         """
         index = len(self.files.group_names(AMENDMENTS)) if self.files.has_group(AMENDMENTS) else 0
-        self.files.write_group(member_path(AMENDMENTS, index), amendment._asdict())
+
+        def add(handle: h5py.File) -> None:
+            handle.attrs[FINGERPRINT] = task_fingerprint(amendment.task_yaml)
+            write_complete_group(handle, member_path(AMENDMENTS, index), amendment._asdict(), {})
+
+        self._writable()
+        self.files.commit(add)
+
+    def replace_task(self, task_yaml: str, **attributes: str) -> None:
+        """Make ``task_yaml`` the run's task file and set the root ``attributes`` (e.g. ``task``),
+        the fingerprint updated in the same commit, then the file swapped in. For a copy of a run
+        that becomes another run (the learning benchmark's ``continue_run``): a stop between the
+        two steps leaves a run refused as not matching its task."""
+
+        def update(handle: h5py.File) -> None:
+            for name, value in {**attributes, FINGERPRINT: task_fingerprint(task_yaml)}.items():
+                handle.attrs[name] = value
+            seal(handle)
+
+        self._writable()
+        self.files.commit(update)
+        self._replace_task_file(task_yaml)
+
+    def _writable(self) -> None:
+        """Rebuild a layout 1 file as layout 2 before its first write (taking the write lock)."""
+        if not self.files.checksums:
+            self.files.acquire_lock()
+            self._check(inspect(self.path), write=True, drop_damaged=False)

@@ -36,8 +36,10 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ),
     ("pilco_cli.propagate",),  # long-term prediction and the objective
     ("pilco_cli.learn.serialize",),  # stored forms of models and policies
-    ("pilco_cli.h5tree",),  # nested dicts as HDF5 groups
-    ("pilco_cli.durable", "pilco_cli.record"),  # durable files; the layout of run.h5
+    # nested dicts as HDF5 groups, the checksums of groups, assembling a new run directory
+    ("pilco_cli.integrity", "pilco_cli.staging", "pilco_cli.h5tree"),
+    # durable files; the layout of run.h5; checking a run
+    ("pilco_cli.durable", "pilco_cli.record", "pilco_cli.check"),
     ("pilco_cli.store",),  # the run directory: typed records in durable files
     ("pilco_cli.context",),  # what a task (or a stored run) derives to
     ("pilco_cli.interaction",),  # controllers applied to the system, the incurred cost

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 
 from pilco_cli.errors import PilcoUserError
+from pilco_cli.integrity import seal
 from pilco_cli.policies import LinearPolicy
 from pilco_cli.record import (
     EvaluationRecord,
@@ -89,7 +90,7 @@ def test_a_search_record_round_trips_with_the_documented_layout(tmp_path: Path) 
         assert sorted(group["summary"]) == sorted(SearchSummary._fields)
         assert group["summary/n"].shape == () and group["summary/n"].dtype == np.int64
         assert group["policy/kind"].asstr()[()] == "linear"
-        assert dict(group.attrs) == {"complete": True}
+        assert set(group.attrs) == {"complete", "checksum"} and group.attrs["complete"]
     for stored, record in zip(run.searches(), written, strict=True):
         assert stored.summary == record.summary
         assert stored.index == record.index
@@ -147,11 +148,17 @@ def test_the_interaction_time_is_that_of_the_rollouts_before_a_search(tmp_path: 
     assert empty.total == 0.0 and empty.before(0) == 0.0 and empty.trials_before(3) == 0
 
 
-def test_a_run_of_another_layout_version_is_refused_in_one_line(tmp_path: Path) -> None:
+@pytest.mark.parametrize("sealed", [True, False])
+def test_a_run_of_another_layout_version_is_refused_in_one_line(tmp_path: Path, sealed) -> None:
+    """As a later pilco would write it (its root checksum valid), or any file without checksums."""
     run = make_run(tmp_path)
     run.close()
     with h5py.File(run.path / "run.h5", "r+") as handle:
-        handle.attrs["layout_version"] = 2
-    with pytest.raises(PilcoUserError, match="layout_version 2") as raised:
+        handle.attrs["layout_version"] = 3
+        if sealed:
+            seal(handle)
+        else:
+            del handle.attrs["checksum"]
+    with pytest.raises(PilcoUserError, match="layout_version 3") as raised:
         RunDirectory.open(run.path)
-    assert "\n" not in str(raised.value) and "layout_version 1" in str(raised.value)
+    assert "\n" not in str(raised.value) and "layout_version 1 and 2" in str(raised.value)

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import hashlib
 import os
 import re
 import signal
@@ -20,6 +21,7 @@ from hypothesis import strategies as st
 
 from pilco_cli import __version__
 from pilco_cli.errors import PilcoUserError
+from pilco_cli.integrity import group_digest
 from pilco_cli.record import RolloutRecord, group_name
 from pilco_cli.store import RunDirectory, software_versions, usable_cpus
 
@@ -154,7 +156,10 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
             "layout_version",
             "software",
             "cpus",
+            "task_fingerprint",
+            "checksum",
         }
+        assert handle.attrs["task_fingerprint"] == hashlib.sha256(TASK_YAML.encode()).hexdigest()
         assert handle.attrs["pilco_version"] == __version__
         assert handle.attrs["task"] == "cartpole" and handle.attrs["seed"] == 7
         created = datetime.strptime(handle.attrs["created"], "%Y-%m-%dT%H:%M:%SZ")
@@ -169,6 +174,9 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
             "actions": (5, 1),
         }
         assert all(group[name].dtype == np.float64 for name in group)
+        assert all(
+            group[name].fletcher32 and group[name].chunks == group[name].shape for name in group
+        )
         np.testing.assert_array_equal(group["states"][()], record["states"])
         assert dict(group.attrs) == {
             "kind": "policy",
@@ -176,15 +184,21 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
             "dt": 0.025,
             "aborted": True,
             "complete": True,
+            "checksum": group_digest(group).encode(),
         }
+        for path in ("", "rollouts", "searches"):
+            assert (
+                handle[path or "/"].attrs["checksum"] == group_digest(handle[path or "/"]).encode()
+            )
     assert run.attributes() == {
         "pilco_version": __version__,
         "task": "cartpole",
         "seed": 7,
         "created": run.attributes()["created"],
-        "layout_version": 1,
+        "layout_version": 2,
         "software": software_versions(),
         "cpus": usable_cpus(),
+        "task_fingerprint": hashlib.sha256(TASK_YAML.encode()).hexdigest(),
     }
     assert run.attributes()["software"].startswith("python 3.")
     assert "jax " in run.attributes()["software"]
@@ -322,19 +336,22 @@ def test_replacing_and_deleting_groups_repacks_the_file(tmp_path):
     assert (run.path / "run.h5").stat().st_size < empty_size + 10_000
 
 
-def test_partly_written_groups_are_invisible(tmp_path):
+def test_a_partly_written_group_is_damage(tmp_path):
+    """Commits never leave one in run.h5; one that a writer modifying the file in place would
+    leave is refused, naming it, and the run resumes from the groups before it."""
     run = make_run(tmp_path)
     run.append_rollout(RolloutRecord(**rollout()))
     run.files.write_group("searches/000", {"a": 1.0})
-    with h5py.File(run.path / "run.h5", "r+") as handle:  # as a writer killed in place would leave
+    run.close()
+    with h5py.File(run.path / "run.h5", "r+") as handle:
         handle.create_group("searches/001/model").attrs["complete"] = True
         handle["searches/001"].attrs["complete"] = False
-        handle.create_group("rollouts/001").attrs["complete"] = False
-    assert run.files.group_names("searches") == ["000"]
-    assert not run.files.has_group("searches/001") and not run.files.has_group("searches/001/model")
-    with pytest.raises(KeyError):
-        run.files.read_group("searches/001/model")
-    assert [item.index for item in run.rollouts()] == [0]
+    with pytest.raises(PilcoUserError, match=r"searches/001 \(is marked incomplete"):
+        RunDirectory.open(run.path)
+    with RunDirectory.open(run.path, write=True, drop_damaged=True) as resumed:
+        assert resumed.files.group_names("searches") == ["000"]
+        assert "dropped searches from 001 on" in resumed.recovered
+    assert len(RunDirectory.open(run.path).rollouts()) == 1
 
 
 @st.composite

@@ -1,0 +1,407 @@
+"""Checking a run directory without changing it: which parts of ``run.h5`` are intact, whether
+``task.yaml`` is the task the run was made with, and the intact steps a resume can continue from.
+
+:func:`inspect` reads the whole file (so that HDF5 verifies every Fletcher-32 sum) and verifies
+every group's checksum (:mod:`pilco_cli.integrity`); it takes no lock and removes nothing, so
+``pilco check`` leaves the directory exactly as it was. A layout 1 file has no checksums: it is
+read the same way, and whatever can be read counts as intact but unverified.
+
+The steps of a run happen in this order (:mod:`pilco_cli.learn.loop`): the J random rollouts, then
+for each search j the search (``/searches/j``) and its trial (``/rollouts/J+j``). A search learns
+from every rollout before it, so the intact steps (:meth:`RunCheck.intact_steps`) end before the
+first damaged or missing one: a damaged rollout drops the searches that learned from it, a damaged
+search drops itself, the searches after it and their trials. J is read off an intact trial (its
+index less its search); when no trial is intact, a damaged rollout may be a random one, and every
+search is dropped.
+"""
+
+from __future__ import annotations
+
+import json
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+import h5py
+
+from pilco_cli.durable import DAMAGED_SUFFIX, RUN_FILE, TASK_FILE
+from pilco_cli.errors import PilcoUserError
+from pilco_cli.h5tree import attributes_of, is_incomplete, read_tree
+from pilco_cli.integrity import CHECKSUM, describe, verify_group
+from pilco_cli.record import (
+    AMENDMENTS,
+    EVALUATION,
+    FINGERPRINT,
+    LAYOUT_VERSION,
+    ROLLOUTS,
+    ROOT_ATTRIBUTES,
+    SEARCHES,
+    UNVERIFIED_LAYOUT,
+    group_name,
+    member_path,
+    task_fingerprint,
+)
+
+CONTAINERS = (ROLLOUTS, SEARCHES, AMENDMENTS)
+NOT_A_RUN_FIX = "give the directory of a run made by `pilco train`"
+
+
+class Part(NamedTuple):
+    """One record group (``rollouts/002``) and what is wrong with it (None: intact)."""
+
+    path: str
+    problem: str | None
+
+
+class IntactSteps(NamedTuple):
+    """What a resume keeps: the first ``rollouts`` rollouts and ``searches`` searches, the named
+    amendments, the evaluation or not; ``dropped`` says what goes, in words."""
+
+    rollouts: int
+    searches: int
+    amendments: tuple[str, ...]
+    evaluation: bool
+    dropped: str
+
+    def paths(self) -> list[str]:
+        """The record groups kept."""
+        paths = [member_path(ROLLOUTS, index) for index in range(self.rollouts)]
+        paths += [member_path(SEARCHES, index) for index in range(self.searches)]
+        return paths + list(self.amendments) + [EVALUATION] * self.evaluation
+
+
+@dataclass
+class RunCheck:
+    """What :func:`inspect` found in the run directory ``path``."""
+
+    path: Path
+    layout: int | None = None
+    fatal: str | None = None  # nothing in run.h5 can be trusted (unreadable, root damaged, ...)
+    attributes: dict[str, Any] = field(default_factory=dict)
+    fingerprint: str | None = None  # a problem with task.yaml; None: it matches (or layout 1)
+    pending_task: str | None = None  # the text an interrupted amendment was writing to task.yaml
+    lists: dict[str, str | None] = field(default_factory=dict)  # container -> its list's problem
+    records: dict[str, list[Part]] = field(default_factory=dict)  # container -> its records
+    evaluation: Part | None = None
+    rollouts: dict[int, tuple[str, int]] = field(default_factory=dict)  # intact: kind, search
+    evaluated_search: int | None = None
+
+    @property
+    def verified(self) -> bool:
+        return self.layout == LAYOUT_VERSION
+
+    def parts(self) -> list[Part]:
+        """Every record group found, in the order of :func:`inspect`."""
+        parts = [part for name in CONTAINERS for part in self.records.get(name, [])]
+        return parts + ([self.evaluation] if self.evaluation is not None else [])
+
+    def damaged(self) -> list[Part]:
+        """Every part with a problem: damaged lists of records, then damaged records."""
+        lists = [Part(f"the list of {name}", p) for name, p in self.lists.items() if p]
+        return lists + [part for part in self.parts() if part.problem]
+
+    def intact(self) -> str:
+        """The intact parts in words: ``root attributes, rollouts 000-002, searches 000``."""
+        words = ["root attributes"] + (["task fingerprint"] if self.verified else [])
+        for name in CONTAINERS:
+            good = [p.path.rsplit("/", 1)[1] for p in self.records.get(name, []) if not p.problem]
+            if good:
+                words.append(f"{name} {_ranges(good)}")
+        if self.evaluation is not None and not self.evaluation.problem:
+            words.append(EVALUATION)
+        return ", ".join(words)
+
+    def problems(self) -> list[PilcoUserError]:
+        """One user error per problem (what, where, how to fix it)."""
+        where = str(self.path)
+        if self.fatal:
+            return [PilcoUserError(self.fatal, where, self._restore())]
+        errors = []
+        if self.fingerprint:
+            errors.append(PilcoUserError(self.fingerprint, where, _task_fix()))
+        steps = self.intact_steps()
+        for part in self.damaged():
+            what = f"{RUN_FILE}: {part.path} is damaged ({part.problem})"
+            errors.append(PilcoUserError(what, where, self._resume_fix(steps)))
+        return errors
+
+    def refusal(self) -> PilcoUserError:
+        """The one line that refuses to open a run with these problems."""
+        problems = self.problems()
+        if self.fatal or not self.damaged():
+            return problems[0]
+        shown = [f"{p.path} ({p.problem})" for p in self.damaged()]
+        more = f" and {len(shown) - 3} more" if len(shown) > 3 else ""
+        what = f"{RUN_FILE} is damaged: {', '.join(shown[:3])}{more}; intact: {self.intact()}"
+        if self.fingerprint:
+            what += f"; {self.fingerprint}"
+        fix = _task_fix() if self.fingerprint else self._resume_fix(self.intact_steps())
+        return PilcoUserError(what, str(self.path), fix)
+
+    def lines(self) -> list[str]:
+        """The report of ``pilco check``: one line per part of the run."""
+        if self.fatal:
+            return [f"{self.path}: {RUN_FILE} cannot be trusted", "  root attributes   damaged"]
+        state = (
+            "checksums verified"
+            if self.verified
+            else "no checksums: contents unverified (opening the run to write, e.g. with "
+            "`pilco train --resume` or `pilco evaluate`, rebuilds it as layout_version 2)"
+        )
+        fingerprint = "matches task.yaml" if self.verified else "not recorded (layout 1)"
+        if self.pending_task is not None:
+            fingerprint = (
+                "an amendment stopped before task.yaml was replaced (opening completes it)"
+            )
+        rows = [
+            f"{self.path}: layout_version {self.layout}, {state}",
+            "  root attributes   intact",
+            f"  task fingerprint  {'differs' if self.fingerprint else fingerprint}",
+        ]
+        for name in CONTAINERS:
+            parts = self.records.get(name, [])
+            good = [p.path.rsplit("/", 1)[1] for p in parts if not p.problem]
+            bad = [p.path.rsplit("/", 1)[1] for p in parts if p.problem]
+            text = (
+                f"{len(good)} intact" + (f" ({_ranges(good)})" if good else "") if parts else "none"
+            )
+            if bad:
+                text += f", damaged: {_ranges(bad)}"
+            if self.lists.get(name):
+                text += f", the list is damaged ({self.lists[name]})"
+            rows.append(f"  {name:<17} {text}")
+            if name == SEARCHES:
+                state = "none" if self.evaluation is None else self.evaluation.problem or "intact"
+                rows.append(f"  {EVALUATION:<17} {state}")
+        return rows
+
+    def intact_steps(self) -> IntactSteps | None:
+        """The steps a resume keeps (module docstring); None if nothing can be trusted."""
+        if self.fatal or self.fingerprint:
+            return None
+        first_bad = {name: _first_bad(self.records.get(name, [])) for name in CONTAINERS}
+        r, s = first_bad[ROLLOUTS], first_bad[SEARCHES]
+        starts = {index - search for index, (kind, search) in self.rollouts.items() if search >= 0}
+        if len(starts) == 1:
+            (random,) = starts
+            rollouts, searches = min(r, random + s), min(s, r - random + 1)
+        else:  # no intact trial tells J (or the trials disagree): the random rollouts only
+            rollouts = min(r, min(starts, default=r))
+            complete = not starts and not self.lists.get(ROLLOUTS)
+            complete = complete and rollouts == len(self.records.get(ROLLOUTS, []))
+            searches = min(s, 1) if complete else 0
+        amendments = tuple(p.path for p in self.records.get(AMENDMENTS, []) if not p.problem)
+        evaluation = (
+            self.evaluation is not None
+            and not self.evaluation.problem
+            and (self.evaluated_search or 0) < searches
+        )
+        dropped = [
+            f"{name} from {group_name(start)} on"
+            for name, start in ((ROLLOUTS, rollouts), (SEARCHES, searches))
+            if start < len(self.records.get(name, []))
+        ]
+        if len(amendments) < len(self.records.get(AMENDMENTS, [])):
+            dropped.append("the damaged amendments")
+        if self.evaluation is not None and not evaluation:
+            dropped.append("the evaluation")
+        return IntactSteps(rollouts, searches, amendments, evaluation, ", ".join(dropped))
+
+    def _restore(self) -> str:
+        return f"restore {RUN_FILE} from a copy" if self.layout else NOT_A_RUN_FIX
+
+    def _resume_fix(self, steps: IntactSteps | None) -> str:
+        if steps is None:
+            return self._restore()
+        return (
+            f"`pilco train --resume {self.path}` drops {steps.dropped or 'nothing'} and goes on "
+            f"from there (keeping the damaged file as {RUN_FILE}{DAMAGED_SUFFIX}<time>), or "
+            f"{self._restore()}"
+        )
+
+
+def _first_bad(parts: list[Part]) -> int:
+    """The index of the first damaged or missing record (``len`` if all are intact)."""
+    for expected, part in enumerate(parts):
+        if part.problem or part.path.rsplit("/", 1)[1] != group_name(expected):
+            return expected
+    return len(parts)
+
+
+def _ranges(names: list[str]) -> str:
+    """``000-002 004`` for the record names 000, 001, 002, 004."""
+    runs: list[list[str]] = []
+    for name in names:
+        if runs and name.isdigit() and int(name) == int(runs[-1][-1]) + 1:
+            runs[-1].append(name)
+        else:
+            runs.append([name])
+    return " ".join(run[0] if len(run) == 1 else f"{run[0]}-{run[-1]}" for run in runs)
+
+
+def _task_fix() -> str:
+    return (
+        f"put back the {TASK_FILE} the run was made with, or start a new run from this task "
+        "with `pilco train TASK.yaml`"
+    )
+
+
+def require_run_files(path: Path) -> Path:
+    """``path`` as an absolute path; PilcoUserError unless it is a directory with both files."""
+    absolute = Path(path).absolute()
+    if not absolute.is_dir():
+        what = "no such directory" if not absolute.exists() else "not a directory"
+        raise PilcoUserError(f"{what}; expected a run directory", str(path), NOT_A_RUN_FIX)
+    for name in (RUN_FILE, TASK_FILE):
+        if not (absolute / name).is_file():
+            raise PilcoUserError(f"not a run directory (no {name})", str(path), NOT_A_RUN_FIX)
+    return absolute
+
+
+def inspect(path: Path) -> RunCheck:
+    """Check everything in the run directory ``path`` (module docstring); changes nothing."""
+    found = RunCheck(require_run_files(path))
+    try:
+        handle = h5py.File(found.path / RUN_FILE, "r")
+    except Exception as error:
+        found.fatal = f"{RUN_FILE} cannot be read as HDF5 ({describe(error)[1]})"
+        return found
+    with handle:
+        _inspect_root(found, handle)
+        if found.fatal:
+            return found
+        for name in CONTAINERS:
+            _inspect_container(found, handle, name)
+        if EVALUATION in handle:
+            found.evaluation = _inspect_record(found, handle, EVALUATION)
+            if not found.evaluation.problem:
+                with_summary = read_tree(handle[EVALUATION], verify=False)
+                found.evaluated_search = _search_of(with_summary)
+    if not found.fatal:
+        _inspect_task(found)
+    return found
+
+
+def _inspect_root(found: RunCheck, handle: h5py.File) -> None:
+    try:
+        found.attributes = attributes_of(handle)
+        checksum = CHECKSUM in found.attributes
+        if checksum:
+            verify_group(handle)
+    except Exception as error:
+        found.layout, found.fatal = (
+            0,
+            f"{RUN_FILE}: the root attributes are damaged ({_why(error)})",
+        )
+        return
+    missing = [name for name in ROOT_ATTRIBUTES if name not in found.attributes]
+    layout = found.attributes.get("layout_version")
+    if missing:
+        found.fatal = f"not a run directory ({RUN_FILE} lacks {', '.join(missing)})"
+    elif (
+        layout not in (LAYOUT_VERSION, UNVERIFIED_LAYOUT) or (layout == LAYOUT_VERSION) != checksum
+    ):
+        found.fatal = (
+            f"{RUN_FILE} has layout_version {layout}{'' if checksum else ' without checksums'}; "
+            f"this pilco reads layout_version {UNVERIFIED_LAYOUT} and {LAYOUT_VERSION} only"
+        )
+    found.layout = layout if isinstance(layout, int) else 0
+
+
+def _inspect_container(found: RunCheck, handle: h5py.File, name: str) -> None:
+    parts: list[Part] = []
+    found.records[name] = parts
+    try:
+        if name not in handle:
+            return
+        container = handle[name]
+        names = sorted(container, key=lambda n: (not n.isdigit(), int(n) if n.isdigit() else 0, n))
+        if found.verified:
+            verify_group(container)
+    except Exception as error:
+        found.lists[name] = _why(error, name)
+        if "names" not in locals():
+            return
+    for child in names:
+        if not child.isdigit():
+            found.lists[name] = f"holds {child!r}"
+            continue
+        part = _inspect_record(found, handle, f"{name}/{child}")
+        if part is not None:
+            parts.append(part)
+
+
+def _inspect_record(found: RunCheck, handle: h5py.File, path: str) -> Part | None:
+    """The state of one record group (for an intact rollout, its kind and search are noted);
+    None for an incomplete group of a layout 1 file, which its readers ignore."""
+    try:
+        group = handle[path]
+        if not isinstance(group, h5py.Group):
+            return Part(path, "is not a group")
+        if is_incomplete(group):
+            if not found.verified:
+                return None
+            return Part(path, "is marked incomplete, which no committed file holds")
+        read_tree(group, verify=found.verified)
+        container, _, index = path.partition("/")
+        if container == ROLLOUTS:
+            kind, search = str(group.attrs["kind"]), int(group.attrs["policy_search"])
+            found.rollouts[int(index)] = (kind, search)
+    except Exception as error:
+        return Part(path, _why(error, path))
+    return Part(path, None)
+
+
+def _inspect_task(found: RunCheck) -> None:
+    """Compare ``task.yaml`` with the fingerprint; notice an amendment stopped half-way."""
+    try:
+        text = (found.path / TASK_FILE).read_bytes().decode("utf-8")
+    except (OSError, UnicodeError) as error:
+        found.fingerprint = f"{TASK_FILE} cannot be read ({error})"
+        return
+    recorded = found.attributes.get(FINGERPRINT)
+    if not found.verified:  # layout 1 records no fingerprint: compare the task names only
+        names = _task_names(text, found)
+        if names.startswith(TASK_FILE):
+            found.fingerprint = f"{TASK_FILE} is not the task this run was made with ({names})"
+        return
+    if task_fingerprint(text) == recorded:
+        return
+    amendments = [p for p in found.records.get(AMENDMENTS, []) if not p.problem]
+    if amendments:
+        with h5py.File(found.path / RUN_FILE, "r") as handle:
+            last = read_tree(handle[amendments[-1].path])
+        if last["previous_task_yaml"] == text and task_fingerprint(last["task_yaml"]) == recorded:
+            found.pending_task = last["task_yaml"]
+            return
+    found.fingerprint = (
+        f"{TASK_FILE} is not the task this run was made with ({_task_names(text, found)}; its "
+        f"SHA-256 differs from the {FINGERPRINT} in {RUN_FILE})"
+    )
+
+
+def _task_names(text: str, found: RunCheck) -> str:
+    import yaml
+
+    try:
+        name = yaml.safe_load(text)["name"]
+    except Exception:
+        name = None
+    made = found.attributes.get("task")
+    if name is None or name == made:
+        return f"it was changed after the run of task {made!r} was made"
+    return f"{TASK_FILE} holds task {name!r}, {RUN_FILE} a run of task {made!r}"
+
+
+def _search_of(tree: dict) -> int | None:
+    try:
+        return int(json.loads(str(tree["summary_json"]))["search"])
+    except Exception:
+        return None
+
+
+def _why(error: BaseException, record: str = "") -> str:
+    """``describe(error)`` with the path made relative to ``record``."""
+    part, detail = describe(error)
+    part = part.removeprefix(record).strip("/")
+    return f"{part} {detail}" if part else detail
