@@ -164,8 +164,6 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
     smaller or equal ``policy_searches`` (and in ``AMENDABLE`` settings, which the copy takes from
     the source for ``amend_to_task`` to change). Returns the source run's name, or None when
     ``run_path`` already exists or the source has no run of that seed."""
-    import h5py
-
     from pilco_cli.durable import LOCK_FILE, RUN_FILE, TASK_FILE
     from pilco_cli.spec import dump_task, load_task
     from pilco_cli.store import RunDirectory
@@ -193,12 +191,10 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
     staging = SCRATCH / f".{run_path.name}.continuing"
     shutil.rmtree(staging, ignore_errors=True)
     staging.mkdir(parents=True)
-    shutil.copy2(source / RUN_FILE, staging / RUN_FILE)
-    (staging / TASK_FILE).write_text(dump_task(renamed), encoding="utf-8")
-    with h5py.File(staging / RUN_FILE, "r+") as handle:
-        handle.attrs["task"] = task.name
-        handle.attrs["continued_from"] = source_name
-    with RunDirectory.open(staging, write=True) as run:
+    for name in (RUN_FILE, TASK_FILE):
+        shutil.copy2(source / name, staging / name)
+    with RunDirectory.open(staging, write=True) as run:  # a layout 1 source is rebuilt here
+        run.replace_task(dump_task(renamed), task=task.name, continued_from=source_name)
         drop_evaluation(run)
     (staging / LOCK_FILE).unlink(missing_ok=True)
     shutil.rmtree(run_path, ignore_errors=True)
@@ -280,8 +276,8 @@ def amend_task(run, task_yaml: str, reason: str) -> None:
     amendment (with the replaced text), for a change of task that leaves every stored result as
     it is; the caller is responsible for checking that.
 
-    The task file is swapped in atomically after the record is committed, so a stop in between
-    leaves the old task with a record saying what was about to change.
+    The task file is swapped in atomically after the record (with the new task's fingerprint) is
+    committed; after a stop in between, opening the run finishes the swap.
     """
     from pilco_cli.durable import TEMP_SUFFIX, fsync_path, write_text_durably
     from pilco_cli.record import Amendment

@@ -208,8 +208,9 @@ def test_an_amended_task_is_swapped_in_after_its_record(bench, tmp_path, monkeyp
     monkeypatch.undo()
     assert (run.path / "task.yaml.tmp").exists()
     run.close()
+    # The record (and the task's fingerprint) was committed: opening the run finishes the swap.
     reopened = RunDirectory.open(run.path, write=True)
-    assert reopened.task_yaml() == "name: cartpole\nseed: 3\n"
+    assert reopened.task_yaml() == "name: cartpole\nseed: 4\n"
     assert reopened.amendments()[2].reason == "third"
     assert not (run.path / "task.yaml.tmp").exists() and len(reopened.rollouts()) == 1
     reopened.close()
