@@ -138,10 +138,10 @@ def _create_run(task: Task, run_dir: Path | None, seed: int | None):
     ), task
 
 
-def _open_run(path: Path, write: bool = False):
+def _open_run(path: Path, write: bool = False, drop_damaged: bool = False):
     from pilco_cli.store import RunDirectory
 
-    return RunDirectory.open(path, write=write)
+    return RunDirectory.open(path, write=write, drop_damaged=drop_damaged)
 
 
 @app.command()
@@ -212,7 +212,9 @@ def train(
                 "--resume takes the task and seed of the run",
                 fix="pass only --resume RUN_DIR",
             )
-        run = _open_run(resume, write=True)
+        run = _open_run(resume, write=True, drop_damaged=True)
+        if run.recovered:
+            typer.echo(f"{PROGRAM}: {run.recovered}", err=True)
     else:
         if task_file is None:
             raise PilcoUserError("no task file given", fix="pass TASK.yaml or --resume RUN_DIR")
@@ -318,6 +320,28 @@ def report(
         written = write_report(run, out if out is not None else run.path / "report")
     for path in written:
         typer.echo(str(path))
+
+
+@app.command()
+def check(
+    run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="A run directory.")],
+) -> None:
+    """Check a run's files without changing anything in its directory.
+
+    Prints the state of each part of the run (root attributes, task fingerprint, rollouts,
+    searches, evaluation, amendments). Exit code 0 when the run is intact, 2 otherwise (one line
+    on stderr per problem).
+    """
+    from pilco_cli.check import inspect
+
+    found = inspect(run_dir)
+    for line in found.lines():
+        typer.echo(line)
+    problems = found.problems()
+    if len(problems) == 1:
+        raise problems[0]
+    if problems:
+        raise ExceptionGroup("damaged run", problems)
 
 
 def main(argv: Sequence[str] | None = None) -> int:
