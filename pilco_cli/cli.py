@@ -223,16 +223,12 @@ def train(
     console = Console()
     stop_requested: list[int] = []
 
+    # The handler only notes the signal; training stops at its next event (a progress event, or
+    # the policy optimiser's next iteration) by raising KeyboardInterrupt there, from Python code.
+    # Raised from the handler itself, the exception could surface inside a native call (XLA, h5py)
+    # that calls back into Python, and end the process with "terminate called ..." (exit 134).
     def interrupt(signum: int, frame: object) -> None:
         stop_requested.append(signum)
-        raise KeyboardInterrupt
-
-    # A KeyboardInterrupt raised while Python runs a garbage-collector callback or a finaliser
-    # is handed to sys.unraisablehook and lost: it is silenced here, and the next progress
-    # event raises it again.
-    def silence_lost_interrupt(unraisable) -> None:
-        if not (stop_requested and isinstance(unraisable.exc_value, KeyboardInterrupt)):
-            previous_unraisable_hook(unraisable)
 
     def show_or_stop(kind: str, data: dict) -> None:
         if stop_requested:
@@ -240,8 +236,6 @@ def train(
         display(kind, data)
 
     previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
-    previous_unraisable_hook = sys.unraisablehook
-    sys.unraisablehook = silence_lost_interrupt
     try:
         with run:
             context = run_context(run)
@@ -252,8 +246,8 @@ def train(
             if stop_requested:
                 raise KeyboardInterrupt
     except BaseException:
-        # The interrupt may surface as another exception from inside a library call (an
-        # optimiser or a compiled computation); what is complete is stored either way.
+        # The stop may surface as another exception from inside a library call (an optimiser
+        # calling back); what is complete is stored either way.
         if not stop_requested:
             raise
         console.print(
@@ -264,7 +258,6 @@ def train(
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
-        sys.unraisablehook = previous_unraisable_hook
     console.print(f"run directory: {run.path}")
     return EXIT_OK
 
