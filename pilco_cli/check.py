@@ -17,6 +17,7 @@ search is dropped.
 
 from __future__ import annotations
 
+import contextlib
 import json
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -27,7 +28,7 @@ import h5py
 from pilco_cli.durable import DAMAGED_SUFFIX, RUN_FILE, TASK_FILE
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.h5tree import attributes_of, is_incomplete, read_tree
-from pilco_cli.integrity import CHECKSUM, describe, verify_group
+from pilco_cli.integrity import CHECKSUM, check_storage, describe, verify_group
 from pilco_cli.record import (
     AMENDMENTS,
     EVALUATION,
@@ -44,6 +45,15 @@ from pilco_cli.record import (
 
 CONTAINERS = (ROLLOUTS, SEARCHES, AMENDMENTS)
 NOT_A_RUN_FIX = "give the directory of a run made by `pilco train`"
+RESTORE = f"restore {RUN_FILE} from a copy"
+UNVERIFIED = (
+    "no checksums: contents unverified (opening the run to write, e.g. with `pilco train "
+    "--resume` or `pilco evaluate`, rebuilds it as layout_version 2)"
+)
+_TASK_FIX = (
+    f"put back the {TASK_FILE} the run was made with, or start a new run from this task with "
+    "`pilco train TASK.yaml`"
+)
 
 
 class Part(NamedTuple):
@@ -76,14 +86,15 @@ class RunCheck:
 
     path: Path
     layout: int | None = None
-    fatal: str | None = None  # nothing in run.h5 can be trusted (unreadable, root damaged, ...)
+    fatal: PilcoUserError | None = None  # nothing in run.h5 can be trusted (unreadable, ...)
     attributes: dict[str, Any] = field(default_factory=dict)
     fingerprint: str | None = None  # a problem with task.yaml; None: it matches (or layout 1)
     pending_task: str | None = None  # the text an interrupted amendment was writing to task.yaml
-    lists: dict[str, str | None] = field(default_factory=dict)  # container -> its list's problem
+    lists: dict[str, str] = field(default_factory=dict)  # container -> its list's problem
+    storage: list[Part] = field(default_factory=list)  # HDF5 bookkeeping damaged, values intact
     records: dict[str, list[Part]] = field(default_factory=dict)  # container -> its records
     evaluation: Part | None = None
-    rollouts: dict[int, tuple[str, int]] = field(default_factory=dict)  # intact: kind, search
+    rollouts: dict[int, int] = field(default_factory=dict)  # intact rollout -> its policy_search
     evaluated_search: int | None = None
 
     @property
@@ -96,63 +107,51 @@ class RunCheck:
         return parts + ([self.evaluation] if self.evaluation is not None else [])
 
     def damaged(self) -> list[Part]:
-        """Every part with a problem: damaged lists of records, then damaged records."""
-        lists = [Part(f"the list of {name}", p) for name, p in self.lists.items() if p]
-        return lists + [part for part in self.parts() if part.problem]
+        """Every part with a problem: damaged lists of records, bookkeeping, then records."""
+        lists = [Part(f"the list of {name}", problem) for name, problem in self.lists.items()]
+        return lists + self.storage + [part for part in self.parts() if part.problem]
 
     def intact(self) -> str:
         """The intact parts in words: ``root attributes, rollouts 000-002, searches 000``."""
         words = ["root attributes"] + (["task fingerprint"] if self.verified else [])
         for name in CONTAINERS:
-            good = [p.path.rsplit("/", 1)[1] for p in self.records.get(name, []) if not p.problem]
-            if good:
-                words.append(f"{name} {_ranges(good)}")
+            good = _names(self.records.get(name, []), intact=True)
+            words += [f"{name} {_ranges(good)}"] if good else []
         if self.evaluation is not None and not self.evaluation.problem:
             words.append(EVALUATION)
         return ", ".join(words)
 
     def problems(self) -> list[PilcoUserError]:
         """One user error per problem (what, where, how to fix it)."""
-        where = str(self.path)
         if self.fatal:
-            return [PilcoUserError(self.fatal, where, self._restore())]
-        errors = []
-        if self.fingerprint:
-            errors.append(PilcoUserError(self.fingerprint, where, _task_fix()))
-        steps = self.intact_steps()
+            return [self.fatal]
+        where, fix = str(self.path), self._resume_fix()
+        errors = [PilcoUserError(self.fingerprint, where, _TASK_FIX)] if self.fingerprint else []
         for part in self.damaged():
             what = f"{RUN_FILE}: {part.path} is damaged ({part.problem})"
-            errors.append(PilcoUserError(what, where, self._resume_fix(steps)))
+            errors.append(PilcoUserError(what, where, fix))
         return errors
 
     def refusal(self) -> PilcoUserError:
         """The one line that refuses to open a run with these problems."""
-        problems = self.problems()
         if self.fatal or not self.damaged():
-            return problems[0]
-        shown = [f"{p.path} ({p.problem})" for p in self.damaged()]
+            return self.problems()[0]
+        shown = [f"{part.path} ({part.problem})" for part in self.damaged()]
         more = f" and {len(shown) - 3} more" if len(shown) > 3 else ""
         what = f"{RUN_FILE} is damaged: {', '.join(shown[:3])}{more}; intact: {self.intact()}"
         if self.fingerprint:
-            what += f"; {self.fingerprint}"
-        fix = _task_fix() if self.fingerprint else self._resume_fix(self.intact_steps())
-        return PilcoUserError(what, str(self.path), fix)
+            return PilcoUserError(f"{what}; {self.fingerprint}", str(self.path), _TASK_FIX)
+        return PilcoUserError(what, str(self.path), self._resume_fix())
 
     def lines(self) -> list[str]:
         """The report of ``pilco check``: one line per part of the run."""
         if self.fatal:
             return [f"{self.path}: {RUN_FILE} cannot be trusted", "  root attributes   damaged"]
-        state = (
-            "checksums verified"
-            if self.verified
-            else "no checksums: contents unverified (opening the run to write, e.g. with "
-            "`pilco train --resume` or `pilco evaluate`, rebuilds it as layout_version 2)"
-        )
+        state = "checksums verified" if self.verified else UNVERIFIED
         fingerprint = "matches task.yaml" if self.verified else "not recorded (layout 1)"
         if self.pending_task is not None:
-            fingerprint = (
-                "an amendment stopped before task.yaml was replaced (opening completes it)"
-            )
+            fingerprint = "an amendment stopped before task.yaml was replaced (opening ends it)"
+        evaluation = "none" if self.evaluation is None else self.evaluation.problem or "intact"
         rows = [
             f"{self.path}: layout_version {self.layout}, {state}",
             "  root attributes   intact",
@@ -160,64 +159,57 @@ class RunCheck:
         ]
         for name in CONTAINERS:
             parts = self.records.get(name, [])
-            good = [p.path.rsplit("/", 1)[1] for p in parts if not p.problem]
-            bad = [p.path.rsplit("/", 1)[1] for p in parts if p.problem]
-            text = (
-                f"{len(good)} intact" + (f" ({_ranges(good)})" if good else "") if parts else "none"
-            )
-            if bad:
-                text += f", damaged: {_ranges(bad)}"
-            if self.lists.get(name):
-                text += f", the list is damaged ({self.lists[name]})"
-            rows.append(f"  {name:<17} {text}")
-            if name == SEARCHES:
-                state = "none" if self.evaluation is None else self.evaluation.problem or "intact"
-                rows.append(f"  {EVALUATION:<17} {state}")
+            good, bad = _names(parts, intact=True), _names(parts, intact=False)
+            text = f"{len(good)} intact" + (f" ({_ranges(good)})" if good else "")
+            text += f", damaged: {_ranges(bad)}" if bad else ""
+            text += f", the list is damaged ({self.lists[name]})" if name in self.lists else ""
+            rows.append(f"  {name:<17} {text if parts or name in self.lists else 'none'}")
+            rows += [f"  {EVALUATION:<17} {evaluation}"] if name == SEARCHES else []
+        if self.storage:
+            damaged = ", ".join(part.path for part in self.storage)
+            rows.append(f"  HDF5 bookkeeping  damaged in {damaged} (values intact)")
         return rows
 
     def intact_steps(self) -> IntactSteps | None:
         """The steps a resume keeps (module docstring); None if nothing can be trusted."""
         if self.fatal or self.fingerprint:
             return None
-        first_bad = {name: _first_bad(self.records.get(name, [])) for name in CONTAINERS}
-        r, s = first_bad[ROLLOUTS], first_bad[SEARCHES]
-        starts = {index - search for index, (kind, search) in self.rollouts.items() if search >= 0}
+        counts = {name: len(self.records.get(name, [])) for name in CONTAINERS}
+        r, s = (_first_bad(self.records.get(name, [])) for name in (ROLLOUTS, SEARCHES))
+        starts = {index - search for index, search in self.rollouts.items() if search >= 0}
         if len(starts) == 1:
             (random,) = starts
             rollouts, searches = min(r, random + s), min(s, r - random + 1)
         else:  # no intact trial tells J (or the trials disagree): the random rollouts only
             rollouts = min(r, min(starts, default=r))
-            complete = not starts and not self.lists.get(ROLLOUTS)
-            complete = complete and rollouts == len(self.records.get(ROLLOUTS, []))
-            searches = min(s, 1) if complete else 0
+            whole = not starts and ROLLOUTS not in self.lists and rollouts == counts[ROLLOUTS]
+            searches = min(s, 1) if whole else 0
         amendments = tuple(p.path for p in self.records.get(AMENDMENTS, []) if not p.problem)
-        evaluation = (
-            self.evaluation is not None
-            and not self.evaluation.problem
-            and (self.evaluated_search or 0) < searches
-        )
+        evaluation = self.evaluation is not None and not self.evaluation.problem
+        evaluation = evaluation and (self.evaluated_search or 0) < searches
         dropped = [
             f"{name} from {group_name(start)} on"
             for name, start in ((ROLLOUTS, rollouts), (SEARCHES, searches))
-            if start < len(self.records.get(name, []))
+            if start < counts[name]
         ]
-        if len(amendments) < len(self.records.get(AMENDMENTS, [])):
-            dropped.append("the damaged amendments")
-        if self.evaluation is not None and not evaluation:
-            dropped.append("the evaluation")
-        return IntactSteps(rollouts, searches, amendments, evaluation, ", ".join(dropped))
+        dropped += ["the damaged amendments"] if len(amendments) < counts[AMENDMENTS] else []
+        dropped += ["the evaluation"] if self.evaluation is not None and not evaluation else []
+        text = ", ".join(dropped[:-1]) + " and " * (len(dropped) > 1) + "".join(dropped[-1:])
+        return IntactSteps(rollouts, searches, amendments, evaluation, text)
 
-    def _restore(self) -> str:
-        return f"restore {RUN_FILE} from a copy" if self.layout else NOT_A_RUN_FIX
-
-    def _resume_fix(self, steps: IntactSteps | None) -> str:
+    def _resume_fix(self) -> str:
+        steps = self.intact_steps()
         if steps is None:
-            return self._restore()
+            return RESTORE
         return (
-            f"`pilco train --resume {self.path}` drops {steps.dropped or 'nothing'} and goes on "
-            f"from there (keeping the damaged file as {RUN_FILE}{DAMAGED_SUFFIX}<time>), or "
-            f"{self._restore()}"
+            f"`pilco train --resume {self.path}` goes on from the last intact step (dropping "
+            f"{steps.dropped or 'nothing'}; the damaged file is kept as "
+            f"{RUN_FILE}{DAMAGED_SUFFIX}<time>), or {RESTORE}"
         )
+
+
+def _names(parts: list[Part], intact: bool) -> list[str]:
+    return [part.path.rsplit("/", 1)[1] for part in parts if (part.problem is None) == intact]
 
 
 def _first_bad(parts: list[Part]) -> int:
@@ -239,13 +231,6 @@ def _ranges(names: list[str]) -> str:
     return " ".join(run[0] if len(run) == 1 else f"{run[0]}-{run[-1]}" for run in runs)
 
 
-def _task_fix() -> str:
-    return (
-        f"put back the {TASK_FILE} the run was made with, or start a new run from this task "
-        "with `pilco train TASK.yaml`"
-    )
-
-
 def require_run_files(path: Path) -> Path:
     """``path`` as an absolute path; PilcoUserError unless it is a directory with both files."""
     absolute = Path(path).absolute()
@@ -264,7 +249,8 @@ def inspect(path: Path) -> RunCheck:
     try:
         handle = h5py.File(found.path / RUN_FILE, "r")
     except Exception as error:
-        found.fatal = f"{RUN_FILE} cannot be read as HDF5 ({describe(error)[1]})"
+        what = f"{RUN_FILE} cannot be read as HDF5 ({describe(error)[1]})"
+        found.fatal = PilcoUserError(what, str(found.path), RESTORE)
         return found
     with handle:
         _inspect_root(found, handle)
@@ -274,60 +260,61 @@ def inspect(path: Path) -> RunCheck:
             _inspect_container(found, handle, name)
         if EVALUATION in handle:
             found.evaluation = _inspect_record(found, handle, EVALUATION)
-            if not found.evaluation.problem:
-                with_summary = read_tree(handle[EVALUATION], verify=False)
-                found.evaluated_search = _search_of(with_summary)
-    if not found.fatal:
-        _inspect_task(found)
+            with contextlib.suppress(Exception):  # the search tested, if the summary says
+                summary = read_tree(handle[EVALUATION], verify=False)["summary_json"]
+                found.evaluated_search = int(json.loads(str(summary))["search"])
+    _inspect_task(found)
     return found
 
 
 def _inspect_root(found: RunCheck, handle: h5py.File) -> None:
+    where = str(found.path)
     try:
         found.attributes = attributes_of(handle)
         checksum = CHECKSUM in found.attributes
         if checksum:
             verify_group(handle)
+        _check_storage(found, handle, "the root group", recurse=False)
     except Exception as error:
-        found.layout, found.fatal = (
-            0,
-            f"{RUN_FILE}: the root attributes are damaged ({_why(error)})",
-        )
+        what = f"{RUN_FILE}: the root attributes are damaged ({_why(error)})"
+        found.fatal = PilcoUserError(what, where, RESTORE)
         return
     missing = [name for name in ROOT_ATTRIBUTES if name not in found.attributes]
-    layout = found.attributes.get("layout_version")
+    found.layout = layout = found.attributes.get("layout_version")
     if missing:
-        found.fatal = f"not a run directory ({RUN_FILE} lacks {', '.join(missing)})"
+        what = f"not a run directory ({RUN_FILE} lacks {', '.join(missing)})"
+        found.fatal = PilcoUserError(what, where, NOT_A_RUN_FIX)
     elif (
         layout not in (LAYOUT_VERSION, UNVERIFIED_LAYOUT) or (layout == LAYOUT_VERSION) != checksum
     ):
-        found.fatal = (
-            f"{RUN_FILE} has layout_version {layout}{'' if checksum else ' without checksums'}; "
+        what = (
+            f"{RUN_FILE} has layout_version {layout}{'' if checksum else ' without checksums'}, "
             f"this pilco reads layout_version {UNVERIFIED_LAYOUT} and {LAYOUT_VERSION} only"
         )
-    found.layout = layout if isinstance(layout, int) else 0
+        found.fatal = PilcoUserError(what, where, "open it with the pilco version that wrote it")
 
 
 def _inspect_container(found: RunCheck, handle: h5py.File, name: str) -> None:
-    parts: list[Part] = []
-    found.records[name] = parts
+    found.records[name] = parts = []
     try:
-        if name not in handle:
+        container = handle.get(name)
+        if container is None:
             return
-        container = handle[name]
         names = sorted(container, key=lambda n: (not n.isdigit(), int(n) if n.isdigit() else 0, n))
+    except Exception as error:
+        found.lists[name] = _why(error, name)
+        return
+    try:
         if found.verified:
             verify_group(container)
     except Exception as error:
         found.lists[name] = _why(error, name)
-        if "names" not in locals():
-            return
+    _check_storage(found, container, name, recurse=False)
     for child in names:
+        part = _inspect_record(found, handle, f"{name}/{child}") if child.isdigit() else None
         if not child.isdigit():
             found.lists[name] = f"holds {child!r}"
-            continue
-        part = _inspect_record(found, handle, f"{name}/{child}")
-        if part is not None:
+        elif part is not None:
             parts.append(part)
 
 
@@ -343,13 +330,24 @@ def _inspect_record(found: RunCheck, handle: h5py.File, path: str) -> Part | Non
                 return None
             return Part(path, "is marked incomplete, which no committed file holds")
         read_tree(group, verify=found.verified)
+        _check_storage(found, group, path)
         container, _, index = path.partition("/")
         if container == ROLLOUTS:
-            kind, search = str(group.attrs["kind"]), int(group.attrs["policy_search"])
-            found.rollouts[int(index)] = (kind, search)
+            str(group.attrs["kind"])  # readable, or the rollout is damaged
+            found.rollouts[int(index)] = int(group.attrs["policy_search"])
     except Exception as error:
         return Part(path, _why(error, path))
     return Part(path, None)
+
+
+def _check_storage(found: RunCheck, group: h5py.Group, path: str, recurse: bool = True) -> None:
+    """Note damage to the HDF5 bookkeeping of ``group`` (and below, with ``recurse``), whose
+    values are intact (:func:`~pilco_cli.integrity.check_storage`)."""
+    try:
+        check_storage(group) if recurse else h5py.h5o.get_info(group.id)
+    except Exception as error:
+        detail = f"{_why(error, group.name)}; its values are intact and a rebuild restores it"
+        found.storage.append(Part(path, detail))
 
 
 def _inspect_task(found: RunCheck) -> None:
@@ -391,13 +389,6 @@ def _task_names(text: str, found: RunCheck) -> str:
     if name is None or name == made:
         return f"it was changed after the run of task {made!r} was made"
     return f"{TASK_FILE} holds task {name!r}, {RUN_FILE} a run of task {made!r}"
-
-
-def _search_of(tree: dict) -> int | None:
-    try:
-        return int(json.loads(str(tree["summary_json"]))["search"])
-    except Exception:
-        return None
 
 
 def _why(error: BaseException, record: str = "") -> str:

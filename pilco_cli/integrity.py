@@ -132,6 +132,18 @@ def verify_group(group: h5py.Group) -> None:
         raise IntegrityError(group.name, "does not match its checksum")
 
 
+def check_storage(group: h5py.Group) -> None:
+    """Read HDF5's bookkeeping of ``group`` and of every object below it (object headers, the
+    sizes of link and attribute indexes and heaps, their free-space managers), which reading the
+    values does not touch but a later write or an HDF5 tool would; h5py's exception if damaged."""
+    h5py.h5o.get_info(group.id)
+    for child in group.values():
+        if isinstance(child, h5py.Group):
+            check_storage(child)
+        else:
+            h5py.h5o.get_info(child.id)
+
+
 def describe(error: BaseException) -> tuple[str, str]:
     """``(part, detail)``: the path in the file an exception from reading a damaged file names
     (``""`` if it names none) and what the exception means, in words."""
