@@ -151,7 +151,8 @@ class RunCheck:
         fingerprint = "matches task.yaml" if self.verified else "not recorded (layout 1)"
         if self.pending_task is not None:
             fingerprint = "an amendment stopped before task.yaml was replaced (opening ends it)"
-        evaluation = "none" if self.evaluation is None else self.evaluation.problem or "intact"
+        problem = self.evaluation and self.evaluation.problem
+        evaluation = f"damaged ({problem})" if problem else "intact" if self.evaluation else "none"
         rows = [
             f"{self.path}: layout_version {self.layout}, {state}",
             "  root attributes   intact",

@@ -164,15 +164,15 @@ class RunDirectory:
         self.files.checksums = found.verified
         if found.damaged():
             kept = self.files.keep_damaged_copy()
-            self._rebuild(found, steps.paths())
+            self._rebuild(steps.paths())
             self.recovered = (
                 f"{self.path}: {found.refusal().what.split('; intact')[0]}; dropped "
-                f"{steps.dropped}; the damaged file is kept as {kept.name}"
+                f"{steps.dropped or 'nothing'}; the damaged file is kept as {kept.name}"
             )
         elif write and not found.verified:
-            self._rebuild(found, [part.path for part in found.parts() if not part.problem])
+            self._rebuild([part.path for part in found.parts() if not part.problem])
 
-    def _rebuild(self, found: RunCheck, keep: list[str]) -> None:
+    def _rebuild(self, keep: list[str]) -> None:
         """Write ``run.h5`` anew in this layout from the record groups ``keep`` of the current
         file, value for value (compared with the current file before the swap); amendments are
         renumbered from 000 if some were left out."""
