@@ -1,64 +1,112 @@
-"""Rich displays of long work: the live view of ``pilco train`` and the result tables.
+"""What ``pilco`` prints while it works: the progress of ``pilco train`` and the result tables.
 
-The learning loop reports events (``learn.loop.train``'s ``on_event``); :class:`TrainDisplay`
-turns them into a live view: the search number, interaction time so far, training-set size, GP
-fit time, the policy optimiser's iterations and objective, predicted V, the incurred cost of the
-new trial and the horizon, and a row per completed search.
+The learning loop reports events (``learn.loop.train``'s ``on_event``). On a terminal,
+:class:`TrainDisplay` turns them into a live view: the search number, interaction time so far,
+training-set size, GP fit time, the policy optimiser's iterations and objective, predicted V,
+the incurred cost of the new trial and the horizon, and a row per completed search. Elsewhere (a
+log file, a pipe, a cluster job) :class:`TrainLog` prints one plain line per event as it happens,
+flushed at once, and the same table at the end; :func:`train_progress` chooses between them.
+
+Searches and rollouts are numbered as their groups in ``run.h5`` are: from 0, search 0 being the
+first policy search (``searches/000``) and rollout 0 the first random rollout (``rollouts/000``).
+Every table here fits 80 columns without breaking a name or a number.
 """
 
 from __future__ import annotations
 
 import time
+from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
+from rich import box
 from rich.console import Console, Group
 from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
 if TYPE_CHECKING:
+    from pilco_cli.spec import Task
     from pilco_cli.store import RunDirectory
 
+# The optimiser's progress is logged at its first iteration and every LOG_EVERY-th.
+LOG_EVERY = 10
+
 SEARCH_COLUMNS = (
-    ("search", "#"),
+    ("search", "search"),
     ("n", "n"),
     ("horizon", "T"),
-    ("interaction", "time (s)"),
-    ("gp", "GP (s)"),
-    ("policy", "search (s)"),
+    ("interaction", "time"),
+    ("gp", "GP"),
+    ("policy", "opt"),
     ("iterations", "iter"),
-    ("V", "V pred"),
+    ("V", "V"),
     ("final", "A_T ± σ"),
-    ("incurred", "incurred"),
+    ("incurred", "cost"),
+)
+SEARCH_CAPTION = (
+    "n: training points, T: horizon (steps), time: interaction so far (s), GP: GP fit (s), "
+    "opt: policy search (s), iter: its iterations, V: predicted V, A_T ± σ: predicted cost at "
+    "the horizon, cost: incurred cost of the search's trial"
 )
 
 
 def search_table(rows: list[dict[str, Any]], title: str = "Policy searches") -> Table:
-    """One row per policy search with the figures of the live view."""
+    """One row per policy search with the figures of the live view (fits 80 columns)."""
     table = Table(
         title=title,
-        caption="n: training points, T: horizon (steps), time: interaction so far, "
-        "A_T: predicted cost at the horizon, incurred: cost of the trial",
+        caption=SEARCH_CAPTION,
+        caption_justify="left",
+        box=box.SIMPLE_HEAD,
+        show_edge=False,
+        collapse_padding=True,
     )
     for _, header in SEARCH_COLUMNS:
-        table.add_column(header, justify="right")
+        table.add_column(header, justify="right", no_wrap=True)
     for row in rows:
         table.add_row(*(str(row.get(key, "")) for key, _ in SEARCH_COLUMNS))
     return table
 
 
 def key_value_table(title: str, rows: list[tuple[str, str]]) -> Table:
-    """A two-column table (used for the evaluation rows of Table 3.2)."""
+    """A two-column table (used for the evaluation rows of Table 3.2); names are never broken."""
     table = Table(title=title)
-    table.add_column("quantity")
-    table.add_column("value", justify="right")
+    table.add_column("quantity", no_wrap=True)
+    table.add_column("value", justify="right", no_wrap=True)
     for name, value in rows:
         table.add_row(name, value)
     return table
 
 
-class TrainDisplay:
-    """A live view of Algorithm 2 driven by the learning loop's events."""
+def task_table(task: Task) -> Table:
+    """Every resolved setting of ``task``: key, value and unit (``pilco validate``).
+
+    Keys are never broken. The unit column is at most UNIT_WIDTH wide (units wrap between their
+    words), which leaves the values 27 columns at 80: a value wraps between its list items, and
+    only a single item wider than that (a long task name) is folded.
+    """
+    from pilco_cli.spec.reference import task_rows
+
+    table = Table()
+    table.add_column("key", no_wrap=True)
+    table.add_column("value", overflow="fold")
+    table.add_column("unit", max_width=UNIT_WIDTH, overflow="fold")
+    for key, value, unit in task_rows(task):
+        table.add_row(Text(key), Text(value), Text(unit))
+    return table
+
+
+UNIT_WIDTH = 12
+
+
+def train_progress(task_name: str, total_searches: int, console: Console) -> _TrainProgress:
+    """The live display on a terminal, plain log lines otherwise."""
+    if console.is_terminal:
+        return TrainDisplay(task_name, total_searches, console)
+    return TrainLog(task_name, total_searches, console)
+
+
+class _TrainProgress:
+    """The rows of the search table, kept up to date from the learning loop's events."""
 
     def __init__(self, task_name: str, total_searches: int, console: Console) -> None:
         self.task_name = task_name
@@ -67,12 +115,10 @@ class TrainDisplay:
         self.rows: list[dict[str, Any]] = []
         self.current: dict[str, Any] = {}
         self.interaction = 0.0
-        self.status = "starting"
         self.started = time.perf_counter()
-        self.live = Live(self._render(), console=console, refresh_per_second=4, transient=False)
 
     def preload(self, run: RunDirectory) -> None:
-        """Show what a resumed run has done already (its rollouts and completed searches)."""
+        """Take in what a resumed run has done already (its rollouts and completed searches)."""
         experience = run.experience()
         tried = {r.policy_search for r in run.rollouts() if r.kind == "policy"}
         for summary in run.search_summaries():
@@ -80,7 +126,7 @@ class TrainDisplay:
                 continue
             self.rows.append(
                 {
-                    "search": summary.search + 1,
+                    "search": summary.search,
                     "n": summary.n,
                     "horizon": summary.horizon,
                     "interaction": f"{experience.before(summary.search + 1):.1f}",
@@ -94,6 +140,44 @@ class TrainDisplay:
             )
         self.interaction = experience.total
 
+    def record(self, kind: str, data: dict[str, Any]) -> None:
+        """Update the rows from one event."""
+        if kind in ("random_rollout", "policy_rollout"):
+            self.interaction = data["interaction_s"]
+        if kind == "search_start":
+            self.current = {"search": data["search"], "n": data["n"], "horizon": data["horizon"]}
+        elif kind == "gp_fit":
+            self.current["gp"] = f"{data['seconds']:.1f}"
+        elif kind == "search_done":
+            self.current.update(
+                policy=f"{data['policy_search_seconds']:.1f}",
+                iterations=data["iterations"],
+                V=f"{data['predicted_V']:.3f}",
+                final=f"{data['final_cost_mean']:.3f} ± {data['final_cost_std']:.3f}",
+            )
+        elif kind == "policy_rollout":
+            self.current.update(
+                incurred=f"{data['incurred_cost']:.2f}", interaction=f"{self.interaction:.1f}"
+            )
+            self.rows.append(self.current)
+            self.current = {}
+
+    def header(self) -> str:
+        elapsed = time.perf_counter() - self.started
+        return (
+            f"{self.task_name}: {len(self.rows)}/{self.total} policy searches, "
+            f"interaction {self.interaction:.1f} s, wall time {elapsed:.0f} s"
+        )
+
+
+class TrainDisplay(_TrainProgress):
+    """A live view of Algorithm 2 on a terminal, driven by the learning loop's events."""
+
+    def __init__(self, task_name: str, total_searches: int, console: Console) -> None:
+        super().__init__(task_name, total_searches, console)
+        self.status = "starting"
+        self.live = Live(self._render(), console=console, refresh_per_second=4, transient=False)
+
     def __enter__(self) -> TrainDisplay:
         self.live.__enter__()
         return self
@@ -103,54 +187,88 @@ class TrainDisplay:
         self.live.__exit__(*exc)
 
     def _render(self, final: bool = False):
-        elapsed = time.perf_counter() - self.started
-        header = Text(
-            f"{self.task_name}: {len(self.rows)}/{self.total} policy searches, "
-            f"interaction {self.interaction:.1f} s, wall time {elapsed:.0f} s",
-            style="bold",
-        )
-        parts = [header, search_table(self.rows)]
+        parts = [Text(self.header(), style="bold"), search_table(self.rows)]
         if not final:
             parts.append(Text(self.status))
         return Group(*parts)
 
     def __call__(self, kind: str, data: dict[str, Any]) -> None:
-        if kind == "random_rollout":
-            self.interaction = data["interaction_s"]
-            self.status = f"random rollout {data['index'] + 1}: {data['steps']} steps"
-        elif kind == "search_start":
-            self.current = {
-                "search": data["search"] + 1,
-                "n": data["n"],
-                "horizon": data["horizon"],
-            }
-            self.status = (
-                f"search {data['search'] + 1}: fitting the dynamics GP on {data['n']} points"
-            )
-        elif kind == "gp_fit":
-            self.current["gp"] = f"{data['seconds']:.1f}"
-            self.status = f"search {data['search'] + 1}: policy search (compiling)"
-        elif kind == "policy_iteration":
-            self.status = (
-                f"search {data['search'] + 1}: policy search iteration {data['iteration']}, "
-                f"objective {data['objective']:.4f}"
-            )
-        elif kind == "search_done":
-            self.current.update(
-                policy=f"{data['policy_search_seconds']:.1f}",
-                iterations=data["iterations"],
-                V=f"{data['predicted_V']:.3f}",
-                final=f"{data['final_cost_mean']:.3f} ± {data['final_cost_std']:.3f}",
-            )
-            self.status = f"search {data['search'] + 1}: applying the policy"
-        elif kind == "policy_rollout":
-            self.interaction = data["interaction_s"]
-            self.current.update(
-                incurred=f"{data['incurred_cost']:.2f}",
-                interaction=f"{self.interaction:.1f}",
-            )
-            if data.get("horizon") is not None:
-                self.current["horizon"] = data["horizon"]
-            self.rows.append(self.current)
-            self.current = {}
+        self.record(kind, data)
+        status = event_line(kind, data)
+        if status is not None:
+            self.status = status
         self.live.update(self._render())
+
+
+class TrainLog(_TrainProgress):
+    """Algorithm 2's events as plain lines, one per event, each flushed as it happens; the
+    table of searches at the end."""
+
+    def __enter__(self) -> TrainLog:
+        if self.rows or self.interaction:
+            self._line(
+                f"{self.task_name}: resuming after {len(self.rows)} of {self.total} policy "
+                f"searches, interaction {self.interaction:.1f} s"
+            )
+        else:
+            self._line(f"{self.task_name}: training, {self.total} policy searches")
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._line(self.header())
+        self.console.print(search_table(self.rows))
+        self.console.file.flush()
+
+    def __call__(self, kind: str, data: dict[str, Any]) -> None:
+        self.record(kind, data)
+        if kind == "policy_iteration" and data["iteration"] != 1:
+            if data["iteration"] % LOG_EVERY:
+                return
+        line = event_line(kind, data)
+        if line is not None:
+            self._line(line)
+        if kind == "search_done" and data["next_horizon"] != data["horizon"]:
+            self._line(
+                f"search {data['search']}: horizon {data['horizon']} -> {data['next_horizon']} "
+                "steps (its trial and the next search)"
+            )
+
+    def _line(self, text: str) -> None:
+        stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")
+        print(f"{stamp} {text}", file=self.console.file, flush=True)
+
+
+def event_line(kind: str, data: dict[str, Any]) -> str | None:
+    """One line saying what a learning-loop event means (None for an unknown event)."""
+    search = f"search {data.get('search')}"
+    if kind == "random_rollout":
+        return (
+            f"random rollout {data['index']}: {data['steps']} steps, "
+            f"interaction {data['interaction_s']:.1f} s"
+        )
+    if kind == "search_start":
+        return (
+            f"{search}: fitting the dynamics GP on {data['n']} points, "
+            f"horizon {data['horizon']} steps"
+        )
+    if kind == "gp_fit":
+        return f"{search}: GP fitted in {data['seconds']:.1f} s; policy search (compiling)"
+    if kind == "policy_iteration":
+        return (
+            f"{search}: policy search iteration {data['iteration']}, "
+            f"objective {data['objective']:.4f}"
+        )
+    if kind == "search_done":
+        return (
+            f"{search}: policy search done in {data['policy_search_seconds']:.1f} s, "
+            f"{data['iterations']} iterations, predicted V {data['predicted_V']:.3f}, "
+            f"A_T {data['final_cost_mean']:.3f} ± {data['final_cost_std']:.3f}; "
+            "applying the policy"
+        )
+    if kind == "policy_rollout":
+        aborted = " (aborted)" if data["aborted"] else ""
+        return (
+            f"{search}: trial done (rollout {data['index']}), {data['steps']} steps{aborted}, "
+            f"incurred cost {data['incurred_cost']:.2f}, interaction {data['interaction_s']:.1f} s"
+        )
+    return None
