@@ -23,7 +23,15 @@ Definitions used for the table rows (Tables 3.2-3.12):
   reported as the interaction time of the data that search was trained on and the number of
   trials in it (random ones included, as footnote 29 counts them);
 - first trial from which every trial succeeds: the first learning rollout from which all later
-  learning rollouts end within the success distance.
+  learning rollouts end within the success distance, given as its rollout index.
+
+Searches and rollouts are numbered as their groups in ``run.h5``: from 0 (``searches/000`` is
+search 0, the first policy search). ``--json`` prints :data:`JSON_KEYS`, floats rounded to
+:data:`JSON_DIGITS` significant digits; the stored summary keeps every digit.
+
+An evaluation simulates all its test rollouts at once, so their number is bounded: at most
+:data:`MAX_TEST_ROLLOUTS`, and rollouts x steps at most :data:`MAX_TEST_SAMPLES` (about 2 GB of
+states, actions and costs for the unicycle), the limits of ``evaluation.rollouts`` in a task file.
 """
 
 from __future__ import annotations
@@ -39,7 +47,11 @@ from pilco_cli.record import EvaluationRecord
 from pilco_cli.store import RunDirectory
 
 NEGLIGIBLE_ERROR_BAR = 0.05
+MAX_TEST_ROLLOUTS = 10_000
+MAX_TEST_SAMPLES = 10_000_000
+JSON_DIGITS = 6
 JSON_KEYS = (
+    "search",
     "rollouts",
     "interaction_time_s",
     "learned_after_s",
@@ -65,9 +77,39 @@ def _search_index(run: RunDirectory, search: int | None) -> int:
         raise PilcoUserError(
             f"policy search {search} does not exist (searches 0..{len(done) - 1})",
             where=str(run.path),
-            fix="pass --search with an existing index",
+            fix=f"pass --search 0..{len(done) - 1}",
         )
     return search
+
+
+def rollout_count(requested: int | None, default: int, steps: int) -> int:
+    """The number of test rollouts, ``requested`` (``--rollouts``) or the task's ``default``,
+    refused outside 1..MAX_TEST_ROLLOUTS or above MAX_TEST_SAMPLES steps in all."""
+    name = "--rollouts" if requested is not None else "evaluation.rollouts"
+    count = int(default if requested is None else requested)
+    most = min(MAX_TEST_ROLLOUTS, MAX_TEST_SAMPLES // max(steps, 1))
+    if not 1 <= count <= MAX_TEST_ROLLOUTS:
+        raise PilcoUserError(
+            f"{count} is outside 1..{MAX_TEST_ROLLOUTS:,} (the limit of an evaluation)",
+            where=name,
+            fix=f"pass 1..{most:,}",
+        )
+    if count * steps > MAX_TEST_SAMPLES:
+        raise PilcoUserError(
+            f"{count:,} rollouts of {steps:,} steps are more than {MAX_TEST_SAMPLES:,} steps, the "
+            "most an evaluation simulates at once",
+            where=name,
+            fix=f"pass 1..{most:,} for this task's evaluation duration",
+        )
+    return count
+
+
+def json_summary(summary: dict[str, Any]) -> dict[str, Any]:
+    """The keys of ``--json`` (:data:`JSON_KEYS`), floats rounded to JSON_DIGITS digits."""
+    return {
+        key: float(f"{value:.{JSON_DIGITS}g}") if isinstance(value, float) else value
+        for key, value in ((key, summary[key]) for key in JSON_KEYS)
+    }
 
 
 def learned_search(context: LearningContext, summaries: list) -> int | None:
@@ -104,7 +146,7 @@ def learning_statistics(context: LearningContext, run: RunDirectory, search: int
             ends.append((not r.aborted) and float(final) <= success_distance)
         for index in range(len(ends)):
             if all(ends[index:]) and rollouts[index].kind == "policy":
-                first_successful = index + 1  # trials are counted from 1
+                first_successful = index  # the rollout's index, as /rollouts/NNN
                 break
     return {
         "interaction_time_s": experience.before(search),
@@ -154,11 +196,9 @@ def evaluate_run(
     context = run_context(run)
     task = context.task
     index = _search_index(run, search)
-    tested = run.search(index)
-    count = int(task.evaluation.rollouts if rollouts is None else rollouts)
-    if count < 1:
-        raise PilcoUserError(f"--rollouts {count} is not positive", fix="pass at least 1")
     steps = context.steps(task.evaluation.duration)
+    count = rollout_count(rollouts, task.evaluation.rollouts, steps)
+    tested = run.search(index)
     rng = stream_rng(context.seed if seed is None else seed, Stream.EVALUATION)
     result = interact(context, policy_controller(context, tested.policy), steps, rng, count)
     states = np.asarray(result.states)

@@ -8,11 +8,15 @@
 - ``learning_progress.png`` (Fig. 3.16): for every policy search, the predicted cost (mean and
   95 % error bars) and the cost incurred by the trial that applied the policy;
 - ``summary.md``: the table of Table 3.2 and the per-search figures.
+
+Searches and rollouts are numbered as their groups in ``run.h5``: from 0, search 0 being the
+first policy search (``searches/000``).
 """
 
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 from typing import Any
 
@@ -152,7 +156,7 @@ def plot_learning_progress(searches: list[dict[str, Any]], dt: float, path: Path
             ax.plot(np.arange(len(incurred)) * dt, incurred, color="c", lw=1.5, label="incurred")
         ax.axhline(0.0, color="k", ls="--", lw=0.6)
         ax.set_title(
-            f"search {search['index'] + 1}: {search['experience']:.1f} s experience", fontsize=9
+            f"search {search['index']}: {search['experience']:.1f} s experience", fontsize=9
         )
         ax.set_ylim(-0.1, 1.2)
         ax.set_xlabel("time (s)", fontsize=8)
@@ -174,6 +178,10 @@ def _format(value: Any, unit: str = "", percent: bool = False) -> str:
     return f"{float(value):.4g}{unit}"
 
 
+def _index(value: Any) -> str:
+    return "n/a" if value is None else str(int(value))
+
+
 def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
     """The rows of Table 3.2 from an evaluation summary."""
     learned = "n/a"
@@ -189,8 +197,8 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
         ("interaction time (with its trial)", _format(summary.get("total_interaction_s"), " s")),
         ("task learned (negligible error bars)", learned),
         (
-            "every later trial succeeds from trial",
-            _format(summary.get("all_trials_successful_from")),
+            "every later trial succeeds from rollout",
+            _index(summary.get("all_trials_successful_from")),
         ),
         ("failure rate", _format(summary["failure_rate"], percent=True)),
         ("success rate", _format(summary["success_rate"], percent=True)),
@@ -201,21 +209,55 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
 
 
 def write_report(run: RunDirectory, out: Path) -> list[Path]:
-    """Write the figures and ``summary.md`` of an evaluated run into ``out``; returns the paths."""
-    from pilco_cli.context import run_context
-    from pilco_cli.interaction import rollout_cost
+    """Write the figures and ``summary.md`` of an evaluated run into ``out``; returns the paths.
 
+    ``out`` is created if need be; one that cannot be (a file, a place without write access) or
+    a file that cannot be written is a PilcoUserError.
+    """
     if not run.has_evaluation():
         raise PilcoUserError(
             "the run has not been evaluated",
             where=str(run.path),
             fix="run `pilco evaluate` on it first",
         )
+    _report_directory(out)
+    try:
+        return _write_report(run, out)
+    except OSError as error:
+        raise PilcoUserError(
+            f"cannot write the report: {error.strerror or error}",
+            where=str(error.filename or out),
+            fix=REPORT_DIRECTORY_FIX,
+        ) from error
+
+
+REPORT_DIRECTORY_FIX = "pass --out a new directory, or an existing one you may write to"
+
+
+def _report_directory(out: Path) -> None:
+    """Create the report directory ``out`` (and its parents), or refuse it in one line."""
+    try:
+        out.mkdir(parents=True, exist_ok=True)
+    except FileExistsError as error:
+        raise PilcoUserError("is not a directory", str(out), REPORT_DIRECTORY_FIX) from error
+    except (OSError, ValueError) as error:
+        reason = getattr(error, "strerror", None) or error
+        raise PilcoUserError(
+            f"cannot create the report directory: {reason}", str(out), REPORT_DIRECTORY_FIX
+        ) from error
+    if not os.access(out, os.W_OK | os.X_OK):
+        raise PilcoUserError("the report directory is not writable", str(out), REPORT_DIRECTORY_FIX)
+
+
+def _write_report(run: RunDirectory, out: Path) -> list[Path]:
+    """The figures and ``summary.md`` of :func:`write_report`, into the existing ``out``."""
+    from pilco_cli.context import run_context
+    from pilco_cli.interaction import rollout_cost
+
     context = run_context(run)
     task = context.task
     evaluation = run.evaluation()
     summary = evaluation.summary
-    out.mkdir(parents=True, exist_ok=True)
     written = []
 
     path = out / "distance_histogram.png"
@@ -257,7 +299,7 @@ def write_report(run: RunDirectory, out: Path) -> list[Path]:
     lines = [
         f"# {task.name}: evaluation of run `{run.path.name}`",
         "",
-        f"Policy of search {summary['search'] + 1}, tested on {summary['rollouts']} rollouts "
+        f"Policy of search {summary['search']}, tested on {summary['rollouts']} rollouts "
         f"of {summary['evaluation_duration_s']:g} s from p(x0).",
         "",
         "| quantity | value |",
@@ -275,7 +317,7 @@ def write_report(run: RunDirectory, out: Path) -> list[Path]:
     for s in searches:
         row = s["summary"]
         lines.append(
-            f"| {s['index'] + 1} | {row.n} | {row.horizon} | {row.predicted_V:.3f} | "
+            f"| {s['index']} | {row.n} | {row.horizon} | {row.predicted_V:.3f} | "
             f"{row.final_cost_mean:.3f} ± {row.final_cost_std:.3f} | "
             f"{row.gp_fit_seconds:.1f} | {row.policy_search_seconds:.1f} |"
         )

@@ -191,7 +191,7 @@ def test_an_interrupt_lost_in_a_finaliser_still_stops_training(
     assert events_after_interrupt == ["rollout 0"]
     assert unraisable == []
     assert sys.unraisablehook == unraisable.append
-    assert "interrupted" in capsys.readouterr().out
+    assert "interrupted" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -199,6 +199,7 @@ def test_evaluate_and_report_run_on_a_trained_run(trained: Path, capsys) -> None
     assert main(["evaluate", str(trained), "--json", "--rollouts", "25", "--seed", "3"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result) == {
+        "search",
         "rollouts",
         "interaction_time_s",
         "learned_after_s",
@@ -208,8 +209,8 @@ def test_evaluate_and_report_run_on_a_trained_run(trained: Path, capsys) -> None
         "V_predicted",
         "V_empirical",
     }
-    assert result["rollouts"] == 25
-    # The tested policy (search 2) learned from the random rollout and search 1's trial.
+    assert result["rollouts"] == 25 and result["search"] == 1
+    # The tested policy (search 1, the last) learned from the random rollout and search 0's trial.
     assert result["interaction_time_s"] == pytest.approx(1.0 + 0.8)
     assert 0.0 <= result["success_rate"] <= 1.0 and 0.0 <= result["failure_rate"] <= 1.0
     with RunDirectory.open(trained) as run:
