@@ -8,7 +8,13 @@ or a command-line usage error becomes one line per problem on stderr and exit co
 traceback.
 
 To add a command, decorate a function with ``@app.command()``; raise ``PilcoUserError`` for bad
-input and let :func:`main` report it.
+input and let :func:`main` report it. The options and the bounds on their values are declared in
+:mod:`pilco_cli.options`.
+
+The help is click's plain formatter (``rich_markup_mode=None``): typer's rich panels show a type
+on every option, ``<bool>`` on a flag, and keep the line breaks of a docstring's paragraphs after
+the first; the plain formatter shows no type on a flag and refills every paragraph to the width
+of the terminal. A command's first sentence is its line in ``pilco --help``: keep it short.
 """
 
 from __future__ import annotations
@@ -28,6 +34,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 import typer
 
 from pilco_cli import __version__
+from pilco_cli import options as opt
 from pilco_cli.errors import PilcoUserError
 
 if TYPE_CHECKING:
@@ -44,6 +51,7 @@ app = typer.Typer(
     no_args_is_help=True,
     add_completion=False,
     pretty_exceptions_enable=False,
+    rich_markup_mode=None,
 )
 
 
@@ -75,9 +83,10 @@ def validate(
         bool, typer.Option("--json", help="Print the resolved tasks as one JSON object.")
     ] = False,
 ) -> None:
-    """Check task files and print each resolved task, every default filled in.
+    """Check task files and print each resolved task.
 
-    Exit code 0 when every file is valid, 2 otherwise (one line on stderr per bad file).
+    Every default is filled in. Exit code 0 when every file is valid, 2 otherwise (one line on
+    stderr per bad file).
     """
     from pilco_cli.spec import load_task
 
@@ -92,30 +101,19 @@ def validate(
         resolved = {path: task.model_dump(mode="json") for path, task in tasks.items()}
         typer.echo(json.dumps(resolved, indent=2))
     else:
+        from rich.console import Console
+        from rich.text import Text
+
+        from pilco_cli.progress import task_table
+
+        console = Console()
         for path, task in tasks.items():
-            _print_task_table(path, task)
+            console.print(Text(f"{path}: valid task '{task.name}'"), soft_wrap=True)
+            console.print(task_table(task))
     if len(problems) == 1:
         raise problems[0]
     if problems:
         raise ExceptionGroup("invalid task files", problems)
-
-
-def _print_task_table(path: str, task: Task) -> None:
-    from rich.console import Console
-    from rich.table import Table
-    from rich.text import Text
-
-    from pilco_cli.spec.reference import task_rows
-
-    console = Console()
-    console.print(Text(f"{path}: valid task '{task.name}'"), soft_wrap=True)
-    table = Table()
-    table.add_column("key", no_wrap=True)
-    table.add_column("value", overflow="fold")
-    table.add_column("unit", overflow="fold")
-    for key, value, unit in task_rows(task):
-        table.add_row(Text(key), Text(value), Text(unit))
-    console.print(table)
 
 
 RUNS_ROOT = Path("runs")
@@ -147,16 +145,14 @@ def _open_run(path: Path, write: bool = False):
 @app.command()
 def simulate(
     task_file: Annotated[Path, typer.Argument(metavar="TASK.yaml", help="Task file.")],
-    run_dir: Annotated[
-        Path | None, typer.Option("--run-dir", help="Run directory to create (default: runs/).")
-    ] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="Seed (default: the task's).")] = None,
-    rollouts: Annotated[
-        int | None,
-        typer.Option("--rollouts", help="Number of random rollouts (default: the task's J)."),
-    ] = None,
+    run_dir: opt.RunDir = None,
+    seed: opt.Seed = None,
+    rollouts: opt.RandomRollouts = None,
 ) -> None:
-    """Run the task's random-action rollouts (Algorithm 2, line 3) and store them in a new run."""
+    """Run the task's random rollouts into a new run directory.
+
+    The actions are uniform in [-u_max, u_max] (Algorithm 2, line 3).
+    """
     from rich.console import Console
 
     from pilco_cli.context import build_context
@@ -165,8 +161,6 @@ def simulate(
     from pilco_cli.spec import load_task
 
     task = load_task(task_file)
-    if rollouts is not None and rollouts < 1:
-        raise PilcoUserError(f"--rollouts {rollouts} is not positive", fix="pass at least 1")
     run, task = _create_run(task, run_dir, seed)
     with run:
         context = build_context(task)
@@ -184,18 +178,17 @@ def train(
     task_file: Annotated[
         Path | None, typer.Argument(metavar="TASK.yaml", help="Task file (not with --resume).")
     ] = None,
-    run_dir: Annotated[
-        Path | None, typer.Option("--run-dir", help="Run directory to create (default: runs/).")
-    ] = None,
-    seed: Annotated[int | None, typer.Option("--seed", help="Seed (default: the task's).")] = None,
-    resume: Annotated[
-        Path | None, typer.Option("--resume", help="Continue this run from its last step.")
-    ] = None,
+    run_dir: opt.RunDir = None,
+    seed: opt.Seed = None,
+    resume: opt.Resume = None,
 ) -> int:
-    """Learn a policy with Algorithm 2: random rollouts, then policy searches and trials.
+    """Learn a policy with Algorithm 2.
 
-    Every completed step is stored at once; Ctrl-C or SIGTERM stops after what is complete is
-    written (exit 130), and `pilco train --resume RUN_DIR` continues with the same results.
+    Random rollouts, then policy searches, each followed by a trial of its policy. Every completed
+    step is stored at once; Ctrl-C or SIGTERM stops after what is complete is
+    written (exit 130), and `pilco train --resume RUN_DIR` continues with the same results. On a
+    terminal the progress is a live display; otherwise (a log file, a pipe) it is one plain line
+    per event, as it happens, and the table of searches at the end.
     """
     import signal
 
@@ -203,7 +196,7 @@ def train(
 
     from pilco_cli.context import run_context
     from pilco_cli.learn.loop import train as train_loop
-    from pilco_cli.progress import TrainDisplay
+    from pilco_cli.progress import train_progress
     from pilco_cli.spec import load_task
 
     if resume is not None:
@@ -218,7 +211,7 @@ def train(
             raise PilcoUserError("no task file given", fix="pass TASK.yaml or --resume RUN_DIR")
         task = load_task(task_file)
         run, task = _create_run(task, run_dir, seed)
-    console = Console()
+    console, errors = Console(), Console(stderr=True)
     stop_requested: list[int] = []
 
     def interrupt(signum: int, frame: object) -> None:
@@ -243,7 +236,7 @@ def train(
     try:
         with run:
             context = run_context(run)
-            display = TrainDisplay(context.task.name, context.task.policy_searches, console)
+            display = train_progress(context.task.name, context.task.policy_searches, console)
             display.preload(run)
             with display:
                 train_loop(context, run, on_event=show_or_stop)
@@ -254,37 +247,35 @@ def train(
         # optimiser or a compiled computation); what is complete is stored either way.
         if not stop_requested:
             raise
-        console.print(
+        errors.print(
             f"interrupted: everything completed is stored in {run.path}; "
-            f"continue with `pilco train --resume {run.path}`"
+            f"continue with `pilco train --resume {run.path}`",
+            soft_wrap=True,
         )
         return EXIT_INTERRUPTED
     finally:
         for sig, handler in previous.items():
             signal.signal(sig, handler)
         sys.unraisablehook = previous_unraisable_hook
-    console.print(f"run directory: {run.path}")
+    console.print(f"run directory: {run.path}", soft_wrap=True)
     return EXIT_OK
 
 
 @app.command()
 def evaluate(
     run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="A trained run directory.")],
-    rollouts: Annotated[
-        int | None, typer.Option("--rollouts", help="Test rollouts (default: the task's, 1000).")
-    ] = None,
-    seed: Annotated[
-        int | None, typer.Option("--seed", help="Seed of the test rollouts (default: the run's).")
-    ] = None,
-    search: Annotated[
-        int | None, typer.Option("--search", help="Policy search to test (default: the last).")
-    ] = None,
+    rollouts: opt.TestRollouts = None,
+    seed: opt.TestSeed = None,
+    search: opt.Search = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
-    """Test a learned policy on many rollouts (Algorithm 3) and print the report's table rows."""
+    """Test a learned policy on many rollouts (Algorithm 3).
+
+    Stores the test rollouts in the run and prints the rows of the report's tables.
+    """
     from rich.console import Console
 
-    from pilco_cli.evaluate import JSON_KEYS, evaluate_run
+    from pilco_cli.evaluate import evaluate_run, json_summary
     from pilco_cli.progress import key_value_table
     from pilco_cli.report import summary_rows
 
@@ -293,23 +284,22 @@ def evaluate(
         result = evaluate_run(run, rollouts=rollouts, seed=seed, search=search)
         run.write_evaluation(result)
     if as_json:
-        typer.echo(json.dumps({key: result.summary[key] for key in JSON_KEYS}))
+        typer.echo(json.dumps(json_summary(result.summary)))
         return
-    title = f"{run.path.name}: policy of search {result.summary['search'] + 1}"
+    title = f"{run.path.name}: policy of search {result.summary['search']}"
     Console().print(key_value_table(title, summary_rows(result.summary)))
 
 
 @app.command()
 def report(
     run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="An evaluated run directory.")],
-    out: Annotated[
-        Path | None, typer.Option("--out", help="Output directory (default: RUN_DIR/report).")
-    ] = None,
+    out: opt.ReportDir = None,
 ) -> None:
-    """Draw the figures (PNG) and a markdown summary of an evaluated run.
+    """Draw the figures and a summary of an evaluated run.
 
-    The distance histogram, the predicted and empirical cost quantiles and the learning progress
-    (Figures 3.14-3.16) and the table of Table 3.2, in RUN_DIR/report/ or --out.
+    PNG figures of the distance histogram, the predicted and empirical cost quantiles and the
+    learning progress (Figures 3.14-3.16), and summary.md with the rows of Table 3.2, in
+    RUN_DIR/report/ or --out.
     """
     from pilco_cli.report import write_report
 

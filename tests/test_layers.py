@@ -45,7 +45,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pilco_cli.evaluate",),  # Algorithm 3
     ("pilco_cli.report",),  # figures and the summary
     ("pilco_cli.progress",),  # live display and tables
-    ("pilco_cli.cli",),  # the command line
+    ("pilco_cli.cli", "pilco_cli.options"),  # the command line and its options
 )
 
 

@@ -1,0 +1,105 @@
+"""The options of the ``pilco`` commands, and the bounds on their values.
+
+Every integer option is bounded, so that no value reaches the library that it cannot store or
+hold in memory; a value outside its bounds is a :class:`~pilco_cli.errors.PilcoUserError` (one
+line: the option, the value and its range, what to pass instead), raised by the option's callback
+before the command starts. The bounds are those of the same settings in a task file:
+
+- seeds: 0..2**63-1 (a seed is stored as a 64-bit integer in ``run.h5``);
+- ``simulate --rollouts``: 1..1000 (``random_rollouts.count``);
+- ``evaluate --rollouts``: 1..10,000 and at most 10,000,000 simulated steps in all, checked by
+  :func:`pilco_cli.evaluate.rollout_count` (which knows the evaluation's steps);
+- ``evaluate --search``: an existing search, checked by :mod:`pilco_cli.evaluate`.
+
+Searches are numbered from 0, as their groups ``searches/NNN`` in ``run.h5``.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+from typing import Annotated
+
+import typer
+
+from pilco_cli.errors import PilcoUserError
+
+MAX_SEED = 2**63 - 1  # seeds are stored as 64-bit integers in run.h5, as in task files
+MAX_RANDOM_ROLLOUTS = 1_000  # as random_rollouts.count in a task file
+
+
+def bounded(low: int, high: int, high_text: str, why: str):
+    """A typer callback refusing an integer option outside ``low..high`` with one line."""
+
+    def check(ctx: typer.Context, param: typer.CallbackParam, value: int | None) -> int | None:
+        if value is not None and not low <= value <= high:
+            raise PilcoUserError(
+                f"{value} is outside {low}..{high_text} ({why})",
+                where=param.opts[0],
+                fix=f"pass {low}..{high}",
+            )
+        return value
+
+    return check
+
+
+_seed = bounded(0, MAX_SEED, "2**63-1", "a seed is stored as a 64-bit integer")
+
+RunDir = Annotated[
+    Path | None,
+    typer.Option("--run-dir", metavar="DIR", help="Run directory to create (default: runs/)."),
+]
+Seed = Annotated[
+    int | None,
+    typer.Option(
+        "--seed", metavar="SEED", callback=_seed, help="Seed, 0..2**63-1 (default: the task's)."
+    ),
+]
+RandomRollouts = Annotated[
+    int | None,
+    typer.Option(
+        "--rollouts",
+        metavar="K",
+        callback=bounded(1, MAX_RANDOM_ROLLOUTS, "1000", "the limit of random_rollouts.count"),
+        help="Number of random rollouts, 1..1000 (default: the task's J).",
+    ),
+]
+Resume = Annotated[
+    Path | None,
+    typer.Option(
+        "--resume", metavar="RUN_DIR", help="Continue this run from its last completed step."
+    ),
+]
+TestRollouts = Annotated[
+    int | None,
+    typer.Option(
+        "--rollouts",
+        metavar="R",
+        help="Test rollouts (default: the task's, 1000): 1..10000, and R times the steps of the "
+        "evaluation duration at most 10,000,000.",
+    ),
+]
+TestSeed = Annotated[
+    int | None,
+    typer.Option(
+        "--seed",
+        metavar="SEED",
+        callback=_seed,
+        help="Seed of the test rollouts, 0..2**63-1 (default: the run's).",
+    ),
+]
+Search = Annotated[
+    int | None,
+    typer.Option(
+        "--search",
+        metavar="N",
+        help="Policy search to test, numbered from 0 as searches/NNN (default: the last).",
+    ),
+]
+ReportDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--out",
+        metavar="DIR",
+        help="Output directory, created if need be (default: RUN_DIR/report).",
+    ),
+]
