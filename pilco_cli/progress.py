@@ -58,6 +58,7 @@ def search_table(rows: list[dict[str, Any]], title: str = "Policy searches") -> 
         caption_justify="left",
         box=box.SIMPLE_HEAD,
         show_edge=False,
+        pad_edge=False,
         collapse_padding=True,
     )
     for _, header in SEARCH_COLUMNS:
