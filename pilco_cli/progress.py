@@ -69,10 +69,13 @@ def search_table(rows: list[dict[str, Any]], title: str = "Policy searches") -> 
 
 
 def key_value_table(title: str, rows: list[tuple[str, str]]) -> Table:
-    """A two-column table (used for the evaluation rows of Table 3.2); names are never broken."""
+    """A two-column table (the evaluation rows of Table 3.2, the rollouts of ``simulate``).
+
+    Names are never broken; a value too wide for the rest of the line (a long path) is folded.
+    """
     table = Table(title=title)
     table.add_column("quantity", no_wrap=True)
-    table.add_column("value", justify="right", no_wrap=True)
+    table.add_column("value", justify="right", overflow="fold")
     for name, value in rows:
         table.add_row(name, value)
     return table
@@ -157,6 +160,7 @@ class _TrainProgress:
                 final=f"{data['final_cost_mean']:.3f} ± {data['final_cost_std']:.3f}",
             )
         elif kind == "policy_rollout":
+            self.current.setdefault("search", data["search"])  # a resumed run's pending trial
             self.current.update(
                 incurred=f"{data['incurred_cost']:.2f}", interaction=f"{self.interaction:.1f}"
             )
