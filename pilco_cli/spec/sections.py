@@ -13,7 +13,7 @@ from typing import Annotated, Any, Literal
 import numpy as np
 from pydantic import Field, model_serializer, model_validator
 
-from pilco_cli.layouts import StateLayout
+from pilco_cli.catalog import StateLayout
 from pilco_cli.spec._base import (
     FieldError,
     NonNegativeInteger,

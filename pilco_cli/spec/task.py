@@ -2,7 +2,7 @@
 
 Defaults that depend on the system (measurement noise, cost target, learned state) are filled in
 before validation, so a validated :class:`Task` is fully resolved. Checks that need the state
-dimension use :data:`pilco_cli.layouts.STATE_LAYOUTS`; the spec layer does not import the
+dimension use :data:`pilco_cli.catalog.STATE_LAYOUTS`; the spec layer does not import the
 simulators.
 """
 
@@ -14,7 +14,7 @@ from typing import Annotated, Any, TypeVar
 
 from pydantic import Field, model_validator
 
-from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
+from pilco_cli.catalog import STATE_LAYOUTS, StateLayout
 from pilco_cli.spec._base import (
     FieldError,
     NonNegativeInteger,
