@@ -160,7 +160,7 @@ class SystemDescription:
         groups["parameter or option"] = (*self.parameters, *self.options)
         for group, entries in groups.items():
             names = [entry.name for entry in entries]
-            if (not names and group == "state") or len(set(names)) != len(names):
+            if (not names and group != "parameter or option") or len(set(names)) != len(names):
                 raise PilcoUserError(f"{group} names {names} are empty or repeated", where)
         for parameter in self.parameters:
             if not parameter.admits(parameter.default):
@@ -207,22 +207,15 @@ class SystemDescription:
         return values
 
 
-def _gravity() -> Parameter:
-    return Parameter("g", GRAVITY, "m/s^2", "Acceleration of gravity.")
-
-
-def _friction() -> Parameter:
-    return Parameter(
-        "b",
-        0.1,
-        "N s/m",
-        "Friction coefficient between cart and ground; 0 for none.",
-        bound_allowed=True,
-    )
-
-
-def _force() -> Action:
-    return Action("force", "N", "Horizontal force on the cart.", "u")
+_GRAVITY = Parameter("g", GRAVITY, "m/s^2", "Acceleration of gravity.")
+_FRICTION = Parameter(
+    "b",
+    0.1,
+    "N s/m",
+    "Friction coefficient between cart and ground; 0 for none.",
+    bound_allowed=True,
+)
+_FORCE = Action("force", "N", "Horizontal force on the cart.", "u")
 
 
 def _rate(angle: str, description: str) -> State:
@@ -237,7 +230,31 @@ _CART = (
     State("x", "m", "Position of the cart.", target=0.0),
     State("dx", "m/s", "Velocity of the cart."),
 )
-_UPRIGHT = "anticlockwise from upright"
+_LINKS = ((2, "inner"), (3, "outer"))  # the report numbers the links 2 and 3
+
+
+def _link_states(noun: str) -> tuple[State, ...]:
+    """Rates, then angles (anticlockwise from upright, target upright) of two links."""
+    rates = tuple(
+        _rate(f"theta{i}", f"Angular velocity of the {side} {noun}.") for i, side in _LINKS
+    )
+    angles = tuple(
+        _angle(f"theta{i}", f"Angle of the {side} {noun}, anticlockwise from upright.", 0.0)
+        for i, side in _LINKS
+    )
+    return rates + angles
+
+
+def _link_parameters(noun: str) -> tuple[Parameter, ...]:
+    """Masses, then lengths of two links (thin rods)."""
+    masses = tuple(
+        Parameter(f"m{i}", 0.5, "kg", f"Mass of the {side} {noun}.") for i, side in _LINKS
+    )
+    lengths = tuple(
+        Parameter(f"l{i}", 0.6, "m", f"Length of the {side} {noun}.") for i, side in _LINKS
+    )
+    return masses + lengths
+
 
 _SYSTEMS = (
     SystemDescription(
@@ -249,13 +266,13 @@ _SYSTEMS = (
             # Table C.1: x = [0, *, *, pi + 2k pi].
             _angle("theta", "Angle of the pendulum, anticlockwise from hanging down.", math.pi),
         ),
-        actions=(_force(),),
+        actions=(_FORCE,),
         parameters=(
             Parameter("m1", 0.5, "kg", "Mass of the cart."),
             Parameter("m2", 0.5, "kg", "Mass of the pendulum."),
             Parameter("l", 0.6, "m", "Length of the pendulum."),
-            _friction(),
-            _gravity(),
+            _FRICTION,
+            _GRAVITY,
         ),
     ),
     SystemDescription(
@@ -263,12 +280,7 @@ _SYSTEMS = (
         description="Two-link arm, torque at the inner joint, optionally also at the outer one "
         "(B.2, C.2).",
         # Table C.2: x = [*, *, 2 k2 pi, 2 k3 pi].
-        states=(
-            _rate("theta2", "Angular velocity of the inner link."),
-            _rate("theta3", "Angular velocity of the outer link."),
-            _angle("theta2", f"Angle of the inner link, {_UPRIGHT}.", 0.0),
-            _angle("theta3", f"Angle of the outer link, {_UPRIGHT}.", 0.0),
-        ),
+        states=_link_states("link"),
         actions=(
             Action("torque_inner", "N m", "Torque at the inner joint (ground to link 2).", "u2"),
             Action(
@@ -279,13 +291,7 @@ _SYSTEMS = (
                 when=("actuated", "both"),
             ),
         ),
-        parameters=(
-            Parameter("m2", 0.5, "kg", "Mass of the inner link."),
-            Parameter("m3", 0.5, "kg", "Mass of the outer link."),
-            Parameter("l2", 0.6, "m", "Length of the inner link."),
-            Parameter("l3", 0.6, "m", "Length of the outer link."),
-            _gravity(),
-        ),
+        parameters=(*_link_parameters("link"), _GRAVITY),
         options=(
             Option(
                 "actuated",
@@ -300,22 +306,13 @@ _SYSTEMS = (
         kind="cartdouble",
         description="Cart with an attached double pendulum (report appendix B.3, table C.3).",
         # Table C.3: x = [0, *, *, *, 2 k2 pi, 2 k3 pi].
-        states=(
-            *_CART,
-            _rate("theta2", "Angular velocity of the inner pendulum."),
-            _rate("theta3", "Angular velocity of the outer pendulum."),
-            _angle("theta2", f"Angle of the inner pendulum, {_UPRIGHT}.", 0.0),
-            _angle("theta3", f"Angle of the outer pendulum, {_UPRIGHT}.", 0.0),
-        ),
-        actions=(_force(),),
+        states=(*_CART, *_link_states("pendulum")),
+        actions=(_FORCE,),
         parameters=(
             Parameter("m1", 0.5, "kg", "Mass of the cart."),
-            Parameter("m2", 0.5, "kg", "Mass of the inner pendulum."),
-            Parameter("m3", 0.5, "kg", "Mass of the outer pendulum."),
-            Parameter("l2", 0.6, "m", "Length of the inner pendulum."),
-            Parameter("l3", 0.6, "m", "Length of the outer pendulum."),
-            _friction(),
-            _gravity(),
+            *_link_parameters("pendulum"),
+            _FRICTION,
+            _GRAVITY,
         ),
     ),
     SystemDescription(
@@ -356,7 +353,7 @@ _SYSTEMS = (
             Parameter("Af", 0.4248, "kg m^2", "Frame moment of inertia A."),
             Parameter("Ct", 0.2, "kg m^2", "Turntable moment of inertia about its spin axis."),
             Parameter("At", 1.3, "kg m^2", "Turntable moment of inertia about a diameter."),
-            _gravity(),
+            _GRAVITY,
         ),
     ),
 )
