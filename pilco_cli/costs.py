@@ -20,7 +20,7 @@ import numpy as np
 
 from pilco_cli._jax import jax, jnp
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.trig import augment_moments
+from pilco_cli.trig import augment, augment_moments
 
 __all__ = [
     "COST_KINDS",
@@ -132,9 +132,7 @@ def immediate_cost(
     """Cost of real states (B, D) -> (B,), in NumPy: eq. 3.18 (saturating) or 3.29 (quadratic)
     with ``d^2 = |a C (j(x) - j_target)|^2`` (eqs. 3.35-3.38)."""
     _check_kind(kind)
-    states = np.asarray(states, dtype=float)
-    angles = states @ np.asarray(angle_map, dtype=float).T
-    augmented = np.concatenate([states, np.sin(angles), np.cos(angles)], axis=-1)
+    augmented = augment(np.asarray(states, dtype=float), angle_map, xp=np)
     offsets = augmented[..., list(j_indices)] - np.asarray(j_target, dtype=float)
     scaled = offsets @ (np.asarray(weights, dtype=float) / width).T
     squared_distance = np.sum(scaled**2, axis=-1)

@@ -17,6 +17,8 @@ the covariance between the state and its sines and cosines.
 from __future__ import annotations
 
 from collections.abc import Sequence
+from types import ModuleType
+from typing import Any
 
 import numpy as np
 
@@ -112,18 +114,24 @@ def augment_moments(
     return z_mean, z_cov, cross
 
 
-def augment(states: jnp.ndarray, angle_map: jnp.ndarray) -> jnp.ndarray:
+def augment(states: Any, angle_map: Any, xp: ModuleType = jnp) -> Any:
     """The deterministic augmentation ``z = [x, sin(A x), cos(A x)]``, batched over leading axes.
 
+    The one place that builds these coordinates, for the policy inputs, the GP inputs and the cost
+    coordinates alike (report eqs. 3.36, 3.41, 3.45 slice them).
+
     Args:
-        states: (..., D).
+        states: (..., D), an array of the module ``xp``.
         angle_map: ``A``, (k, D).
+        xp: the array module, ``jax.numpy`` (the default) or ``numpy``. NumPy callers pass
+            ``numpy`` and get NumPy arrays, JAX callers get JAX arrays: the two modules' sines
+            and cosines may differ in the last bit, so each caller stays with its own.
 
     Returns:
         (..., D + 2k), the same coordinates as :func:`augment_moments`.
     """
-    angles = states @ jnp.asarray(angle_map, dtype=states.dtype).T
-    return jnp.concatenate([states, jnp.sin(angles), jnp.cos(angles)], axis=-1)
+    angles = states @ xp.asarray(angle_map, dtype=states.dtype).T
+    return xp.concatenate([states, xp.sin(angles), xp.cos(angles)], axis=-1)
 
 
 def angle_matrix(state_dim: int, angle_indices: Sequence[int]) -> np.ndarray:

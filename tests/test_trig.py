@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from pilco_cli._jax import jax, jnp
-from pilco_cli.layouts import STATE_LAYOUTS
+from pilco_cli.catalog import STATE_LAYOUTS
 from pilco_cli.trig import (
     angle_matrix,
     augment,
@@ -150,3 +150,19 @@ def test_large_variances_give_finite_moments_and_gradients() -> None:
     np.testing.assert_allclose(np.diag(np.asarray(sc_cov)), 0.5, atol=1e-12)
     gradient = jax.grad(lambda c: jnp.sum(sin_cos_moments(mean, c)[1]))(cov)
     assert np.all(np.isfinite(np.asarray(gradient)))
+
+
+def test_augment_stays_in_the_callers_array_module():
+    """One function builds [x, sin(A x), cos(A x)]: NumPy in, NumPy out; JAX in, JAX out."""
+    rng = np.random.default_rng(61)
+    states = rng.normal(size=(3, 2, 4))
+    angle_map = np.array([[0, 0, 1, 0], [0, 0, 1, -1]], dtype=float)
+    from_numpy = augment(states, angle_map, xp=np)
+    assert type(from_numpy) is np.ndarray and from_numpy.shape == (3, 2, 8)
+    angles = states @ angle_map.T
+    np.testing.assert_array_equal(
+        from_numpy, np.concatenate([states, np.sin(angles), np.cos(angles)], -1)
+    )
+    from_jax = augment(jnp.asarray(states), angle_map)
+    assert isinstance(from_jax, jax.Array)
+    np.testing.assert_allclose(np.asarray(from_jax), from_numpy, rtol=1e-15, atol=1e-15)
