@@ -24,7 +24,7 @@ from typing import NamedTuple
 import numpy as np
 
 from pilco_cli._jax import jax, jnp
-from pilco_cli.costs import cost_moments
+from pilco_cli.costs import CostModel
 from pilco_cli.gp.moments import PredictiveGP, moment_match_core
 from pilco_cli.policies import PolicyConfig, prepare_policy, prepared_policy_moments
 from pilco_cli.trig import angle_matrix, augment_moments
@@ -48,20 +48,19 @@ class PropagationSetup:
     - ``policy_inputs``: indices into v the policy sees (non-angle entries of x, then sin, cos).
     - ``gp_inputs``: indices into v the dynamics GP sees (policy inputs, the previous action
       under first-order hold, then the action).
-    - ``cost_*``: the cost in coordinates j (section 3.6, eqs. 3.35-3.47): sin/cos of
-      ``cost_angle_combinations @ x``; ``cost_j_indices`` into ``[x, sin, cos]``; matrix ``cost_C``.
+    - ``cost``: the immediate cost over x (section 3.6, eqs. 3.35-3.47),
+      :class:`pilco_cli.costs.CostModel`.
     """
 
     state_dim: int
     action_dim: int
     angle_indices: tuple[int, ...]
     first_order_hold: bool
-    cost_kind: str
-    cost_width: float
-    cost_angle_combinations: tuple[tuple[float, ...], ...]
-    cost_j_indices: tuple[int, ...]
-    cost_C: tuple[tuple[float, ...], ...]
-    cost_j_target: tuple[float, ...]
+    cost: CostModel
+
+    def __post_init__(self) -> None:
+        if self.cost.state_dim != self.state_dim:
+            raise ValueError(f"the cost is over {self.cost.state_dim} states, not {self.state_dim}")
 
     @property
     def propagated_dim(self) -> int:
@@ -116,17 +115,9 @@ def _symmetrise(matrix: jnp.ndarray) -> jnp.ndarray:
 
 
 def _state_cost(setup: PropagationSetup, mean: jnp.ndarray, cov: jnp.ndarray):
+    """Cost moments of the learned state x, the first D entries of p(s) = N(mean, cov)."""
     d = setup.state_dim
-    return cost_moments(
-        setup.cost_kind,
-        mean[:d],
-        cov[:d, :d],
-        jnp.asarray(setup.cost_angle_combinations, dtype=jnp.float64).reshape(-1, d),
-        setup.cost_j_indices,
-        jnp.asarray(setup.cost_C, dtype=jnp.float64),
-        jnp.asarray(setup.cost_j_target, dtype=jnp.float64),
-        setup.cost_width,
-    )
+    return setup.cost.moments(mean[:d], cov[:d, :d])
 
 
 def state_action_joint(

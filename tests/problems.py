@@ -5,6 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from pilco_cli import gp
+from pilco_cli.costs import CostModel
 from pilco_cli.policies import PolicyConfig, init_rbf_policy
 from pilco_cli.propagate import PropagationSetup
 
@@ -16,12 +17,15 @@ def cartpole_setup(first_order_hold: bool = False) -> PropagationSetup:
         action_dim=1,
         angle_indices=(3,),
         first_order_hold=first_order_hold,
-        cost_kind="saturating",
-        cost_width=0.25,
-        cost_angle_combinations=((0.0, 0.0, 0.0, 1.0),),
-        cost_j_indices=(0, 4, 5),
-        cost_C=((1.0, 0.6, 0.0), (0.0, 0.0, 0.6)),
-        cost_j_target=(0.0, 0.0, -1.0),
+        cost=CostModel(
+            kind="saturating",
+            width=0.25,
+            state_dim=4,
+            angle_map=((0.0, 0.0, 0.0, 1.0),),
+            j_indices=(0, 4, 5),
+            C=((1.0, 0.6, 0.0), (0.0, 0.0, 0.6)),
+            j_target=(0.0, 0.0, -1.0),
+        ),
     )
 
 

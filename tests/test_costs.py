@@ -6,19 +6,30 @@ the report's closed-form distances (eqs. 3.35, 3.47), and central finite differe
 
 from __future__ import annotations
 
+import dataclasses
+from pathlib import Path
+
 import numpy as np
 import pytest
+import yaml
+from problems import cartpole_setup
 
 from pilco_cli._jax import jax, jnp
+from pilco_cli.catalog import STATE_LAYOUTS
 from pilco_cli.costs import (
+    CostModel,
+    cost_model,
     cost_moments,
     immediate_cost,
     quadratic_cost_moments,
     saturating_cost_moments,
 )
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.layouts import STATE_LAYOUTS
+from pilco_cli.spec import task_from_data
+from pilco_cli.systems import get_system
 from pilco_cli.trig import angle_matrix, augment_moments
+
+ROOT = Path(__file__).resolve().parent.parent
 
 SAMPLES = 200_000
 MC_STANDARD_ERRORS = 4.0
@@ -263,3 +274,64 @@ def test_cost_moment_gradients_match_central_differences(kind, geometry_name):
 def test_unknown_cost_kind_is_a_user_error():
     with pytest.raises(PilcoUserError, match="unknown cost kind"):
         immediate_cost("absolute", np.zeros((1, 4)), width=0.25, **CARTPOLE)
+
+
+def _cartpole_task(**cost):
+    data = yaml.safe_load((ROOT / "tasks" / "cartpole.yaml").read_text())
+    data["cost"].update(cost)
+    return task_from_data(data, "cartpole.yaml")
+
+
+def test_the_cost_model_of_a_task_is_the_reports_and_agrees_with_the_functions():
+    task = _cartpole_task()
+    system = get_system("cartpole")
+    model = cost_model(task, system, system.default_params(), (0, 1, 2, 3))
+    # The shared cart-pole problem's cost, but for j_target = j([0, *, *, pi]), sin(pi) included.
+    assert model == dataclasses.replace(cartpole_setup().cost, j_target=(0.0, np.sin(np.pi), -1.0))
+    assert hash(model) == hash(dataclasses.replace(model))
+    states = np.random.default_rng(53).normal(size=(7, 4))
+    geometry = dict(CARTPOLE, j_target=np.asarray(model.j_target))
+    np.testing.assert_array_equal(
+        model.of_states(states), immediate_cost("saturating", states, width=0.25, **geometry)
+    )
+    mean, cov = (
+        jnp.asarray(states[0]),
+        jnp.asarray(correlated_cov(np.random.default_rng(1), 4, 0.3, 0.5)),
+    )
+    np.testing.assert_array_equal(
+        np.asarray(model.moments(mean, cov)),
+        np.asarray(cost_moments("saturating", mean, cov, width=0.25, **geometry)),
+    )
+
+
+def test_the_cost_model_remaps_onto_the_learned_state():
+    """The unicycle without its contact point (x, y): 10 learned entries, theta and psi_f move."""
+    system = get_system("unicycle")
+    target = dict.fromkeys(_unicycle.state_names) | {"theta": 0.0, "psi_f": 0.0}
+    learned = tuple(i for i, name in enumerate(_unicycle.state_names) if name not in ("x", "y"))
+    full = CostModel.from_geometry(
+        system.cost_geometry(system.default_params()), _unicycle, list(target.values())
+    )
+    model = CostModel.from_geometry(
+        system.cost_geometry(system.default_params()),
+        _unicycle,
+        list(target.values()),
+        learned_indices=learned,
+    )
+    assert (
+        model.state_dim == 10 and model.j_indices == (13, 14, 15) and model.j_target == (1.0,) * 3
+    )
+    states = np.random.default_rng(59).normal(size=(5, 12))
+    np.testing.assert_array_equal(model.of_states(states[:, list(learned)]), full.of_states(states))
+
+
+def test_a_cost_reading_an_unlearned_or_untargeted_entry_is_a_user_error():
+    system = get_system("cartpole")
+    geometry = system.cost_geometry(system.default_params())
+    layout = STATE_LAYOUTS["cartpole"]
+    with pytest.raises(PilcoUserError, match=r"model\.learned_state: the cost depends on theta"):
+        CostModel.from_geometry(geometry, layout, [0.0, None, None, None], learned_indices=(0, 1))
+    with pytest.raises(PilcoUserError, match=r"cost\.target: is null for x, which the cost"):
+        CostModel.from_geometry(geometry, layout, [None, None, None, np.pi])
+    with pytest.raises(PilcoUserError, match="unknown cost kind"):
+        CostModel.from_geometry(geometry, layout, [0.0, None, None, np.pi], kind="absolute")

@@ -16,6 +16,7 @@ from typing import Any
 
 import numpy as np
 
+from pilco_cli.costs import cost_model
 from pilco_cli.policies import PolicyConfig, init_linear_policy, init_rbf_policy
 from pilco_cli.propagate import PropagationSetup
 from pilco_cli.spec import Task
@@ -154,32 +155,13 @@ def build_context(task: Task, seed: int | None = None) -> LearningContext:
     first_order_hold = task.control.hold == "first_order"
     u_max = tuple(float(u) for u in task.control.u_max)
 
-    geometry = system.cost_geometry(params)
-    combos = np.asarray(geometry.angle_combinations, dtype=np.float64)
-    full_dim = layout.state_dim
-    dropped = [i for i in range(full_dim) if i not in learned_indices]
-    if np.any(combos[:, dropped] != 0):
-        raise ValueError("the cost depends on state entries the task does not learn")
-    j_map = list(learned_indices) + list(range(full_dim, full_dim + 2 * combos.shape[0]))
     k = len(learned_indices)
-    remapped_j = tuple(
-        j_map.index(index) if index < full_dim else k + (index - full_dim)
-        for index in geometry.j_indices
-    )
-    target_state = np.array(
-        [np.nan if value is None else float(value) for value in task.cost.target_values(layout)]
-    )
     setup = PropagationSetup(
         state_dim=k,
         action_dim=len(u_max),
         angle_indices=angle_indices,
         first_order_hold=first_order_hold,
-        cost_kind=task.cost.kind,
-        cost_width=float(task.cost.width),
-        cost_angle_combinations=tuple(map(tuple, combos[:, list(learned_indices)].tolist())),
-        cost_j_indices=remapped_j,
-        cost_C=tuple(map(tuple, np.asarray(geometry.C, dtype=np.float64).tolist())),
-        cost_j_target=tuple(np.asarray(geometry.j_target(target_state), dtype=float).tolist()),
+        cost=cost_model(task, system, params, learned_indices),
     )
     policy_config = PolicyConfig(u_max=u_max, **task.policy.fixed_settings())
 

@@ -113,21 +113,7 @@ def _store_rollout(run: RunDirectory, context, rollouts, kind: str, search: int)
 
 def rollout_cost(context: LearningContext, states: np.ndarray) -> np.ndarray:
     """The incurred immediate cost c(x) (3.18 or 3.29) of system states (..., D_sys)."""
-    from pilco_cli.costs import immediate_cost
-
-    setup = context.setup
-    x = states[:, list(context.learned_indices)]
-    return np.asarray(
-        immediate_cost(
-            setup.cost_kind,
-            x,
-            np.asarray(setup.cost_angle_combinations).reshape(-1, setup.state_dim),
-            setup.cost_j_indices,
-            np.asarray(setup.cost_C),
-            np.asarray(setup.cost_j_target),
-            setup.cost_width,
-        )
-    )
+    return context.setup.cost.of_states(states[:, list(context.learned_indices)])
 
 
 def collect_random_rollouts(
