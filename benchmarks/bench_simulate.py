@@ -25,7 +25,7 @@ from pathlib import Path
 import numpy as np
 from scipy.integrate import solve_ivp
 
-from pilco_cli.layouts import SYSTEM_KINDS
+from pilco_cli.catalog import SYSTEM_KINDS
 from pilco_cli.store import software_versions
 from pilco_cli.systems import get_system, simulate, step
 from pilco_cli.systems.integrate import substep_count

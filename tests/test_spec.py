@@ -15,8 +15,8 @@ import yaml
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
+from pilco_cli.catalog import STATE_LAYOUTS
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.layouts import STATE_LAYOUTS
 from pilco_cli.spec import (
     CovarianceSpec,
     dump_task,

@@ -9,8 +9,9 @@ import math
 import numpy as np
 import pytest
 
+from pilco_cli.catalog import SYSTEM_KINDS
+from pilco_cli.costs import CostModel
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.layouts import SYSTEM_KINDS
 from pilco_cli.systems import get_system, step
 
 # Targets of tables C.1-C.4 (NaN = "don't care"), in each system's state order.
@@ -191,12 +192,14 @@ def test_tip_distance_equals_the_cost_distance_and_vanishes_at_the_target(kind):
     system = get_system(kind)
     params = system.default_params()
     geometry = system.cost_geometry(params)
-    np.testing.assert_allclose(geometry.j_target(TARGETS[kind]), J_TARGETS[kind], atol=1e-15)
+    # The squared distance d^2 = |C (j - j_target)|^2 is the quadratic cost of width 1 (eq. 3.29).
+    cost = CostModel.from_geometry(geometry, system.layout, TARGETS[kind], "quadratic", 1.0)
+    np.testing.assert_allclose(cost.j_target, J_TARGETS[kind], atol=1e-15)
     states = random_states(kind, 50, np.random.default_rng(3))
     distance = system.tip_distance(states, params)
-    offset = geometry.j_of(states) - geometry.j_target(TARGETS[kind])
+    offset = cost.coordinates(states) - np.asarray(cost.j_target)
     np.testing.assert_allclose(np.linalg.norm(offset @ geometry.C.T, axis=-1), distance, rtol=1e-12)
-    np.testing.assert_allclose(geometry.distance(states, TARGETS[kind]), distance, rtol=1e-12)
+    np.testing.assert_allclose(np.sqrt(cost.of_states(states)), distance, rtol=1e-12)
     # At the target, whatever the "don't care" entries and however many turns the angles made.
     targets = np.where(np.isnan(TARGETS[kind]), states[:5], TARGETS[kind])
     targets[:, list(system.layout.angle_indices)] += 2 * np.pi * np.arange(-2, 3)[:, None]
@@ -244,9 +247,10 @@ def test_cost_matrices_are_the_reports():
 
 
 def test_j_ignores_nan_entries_it_does_not_use():
-    geometry = get_system("cartdouble").cost_geometry(get_system("cartdouble").default_params())
+    system = get_system("cartdouble")
+    geometry = system.cost_geometry(system.default_params())
     state = np.array([0.2, NAN, NAN, NAN, 0.1, -0.3])
-    j = geometry.j_of(state)
+    j = CostModel.from_geometry(geometry, system.layout, TARGETS["cartdouble"]).coordinates(state)
     np.testing.assert_allclose(j, [0.2, np.sin(0.1), np.cos(0.1), np.sin(-0.3), np.cos(-0.3)])
 
 
@@ -265,15 +269,16 @@ def test_dxdt_is_batched_over_leading_axes():
 
 
 def test_action_names_and_parameters():
-    assert get_system("cartpole").action_names(get_system("cartpole").default_params()) == ("u",)
+    cartpole = get_system("cartpole")
+    assert cartpole.action_names(cartpole.default_params()) == ("force",)
     pendubot = get_system("pendubot")
     both = pendubot.params_from_mapping({"actuated": "both", "m2": 0.7})
-    assert pendubot.action_names(both) == ("u2", "u3")
+    assert pendubot.action_names(both) == ("torque_inner", "torque_outer")
     assert both.m2 == 0.7 and both.l3 == 0.6
-    assert pendubot.action_names(pendubot.default_params()) == ("u2",)
+    assert pendubot.action_names(pendubot.default_params()) == ("torque_inner",)
     assert get_system("unicycle").action_names(get_system("unicycle").default_params()) == (
-        "V",
-        "U",
+        "turntable_torque",
+        "wheel_torque",
     )
     with pytest.raises(ValueError, match="actions of shape"):
         pendubot.dxdt(np.zeros(4), np.zeros(2), pendubot.default_params())

@@ -2,14 +2,14 @@
 the cart-pole, Pendubot, cart-double pendulum and robotic unicycle, and their batched simulation.
 
 ``get_system(kind)`` returns the :class:`System` of a kind in
-:data:`pilco_cli.layouts.SYSTEM_KINDS`; :mod:`pilco_cli.systems.integrate` steps and simulates
-any of them.
+:data:`pilco_cli.catalog.SYSTEM_KINDS`; its facts (state, actuators, parameters) are its catalog
+entry, ``System.catalog_entry``. :mod:`pilco_cli.systems.integrate` steps and simulates any of
+them.
 """
 
 from __future__ import annotations
 
-from pilco_cli.errors import PilcoUserError
-from pilco_cli.layouts import SYSTEM_KINDS
+from pilco_cli.catalog import SYSTEM_KINDS, describe
 from pilco_cli.systems.base import CostGeometry, System
 from pilco_cli.systems.cartdouble import CartDouble, CartDoubleParams
 from pilco_cli.systems.cartpole import CartPole, CartPoleParams
@@ -24,13 +24,9 @@ assert tuple(_SYSTEMS) == SYSTEM_KINDS
 
 
 def get_system(kind: str) -> System:
-    """The simulated system of ``kind`` (one of :data:`pilco_cli.layouts.SYSTEM_KINDS`)."""
-    try:
-        return _SYSTEMS[kind]
-    except KeyError:
-        raise PilcoUserError(
-            f"unknown system kind {kind!r}", fix=f"use one of {', '.join(SYSTEM_KINDS)}"
-        ) from None
+    """The simulated system of ``kind`` (one of :data:`pilco_cli.catalog.SYSTEM_KINDS`); an
+    unknown kind is a user error."""
+    return _SYSTEMS[describe(kind).kind]
 
 
 __all__ = [

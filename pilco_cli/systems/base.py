@@ -1,23 +1,27 @@
 """What every simulated system provides: dynamics, energy, tip distance and cost geometry.
 
-A :class:`System` is an immutable description of one kind of system; its physical parameters are a
-separate frozen dataclass (``System.params_type``) so that one system can be simulated with many
-parameter sets. Everything here is NumPy and batched over leading axes: states ``(..., D)``,
-actions ``(..., F)``.
+A :class:`System` is the behaviour of one kind of system, the second half of the interface a
+system implements; the first half, its facts (names, angles, actuators, parameters, options), is
+its :class:`pilco_cli.catalog.SystemDescription`, which the system reads as ``catalog_entry``. Its
+physical parameters are a separate frozen dataclass (``System.params_type``, built from the
+catalog entry by :func:`params_type`) so that one system can be simulated with many parameter
+sets. A system implements :meth:`System.dxdt` (continuous dynamics, simulated under zero- or
+first-order hold by :mod:`pilco_cli.systems.integrate`), :meth:`System.tip_distance`,
+:meth:`System.energy` and :meth:`System.cost_geometry`. Everything here is NumPy and batched over
+leading axes: states ``(..., D)``, actions ``(..., F)``.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import math
 from collections.abc import Mapping
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 
+from pilco_cli.catalog import StateLayout, SystemDescription
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.layouts import StateLayout
 
 
 @dataclass(frozen=True)
@@ -26,37 +30,58 @@ class CostGeometry:
 
     ``j = concat([x, sin(A x), cos(A x)])[j_indices]`` with ``A = angle_combinations`` (k, D), and
     the squared distance of the cost is ``d^2 = |C (j - j_target)|^2`` (``T^{-1} = a^2 C^T C``).
+    A system states its geometry; :func:`pilco_cli.costs.cost_model` evaluates it.
     """
 
     angle_combinations: np.ndarray
     j_indices: tuple[int, ...]
     C: np.ndarray
 
-    def j_of(self, state: np.ndarray) -> np.ndarray:
-        """j(x) of states (..., D) -> (..., len(j_indices)).
 
-        Only the state entries that j depends on are read, so "don't care" entries may be NaN.
-        """
-        state = np.asarray(state, dtype=np.float64)
-        combos = np.asarray(self.angle_combinations, dtype=np.float64)
-        dim = combos.shape[1]
-        used = [index for index in self.j_indices if index < dim]
-        used_columns = sorted(set(np.flatnonzero(np.any(combos != 0, axis=0)).tolist()))
-        angles = state[..., used_columns] @ combos[:, used_columns].T
-        # NaN entries that j ignores must not leak through the concatenation below.
-        plain = np.zeros((*state.shape[:-1], dim))
-        plain[..., used] = state[..., used]
-        augmented = np.concatenate([plain, np.sin(angles), np.cos(angles)], axis=-1)
-        return augmented[..., list(self.j_indices)]
+def params_type(entry: SystemDescription, name: str, module: str) -> type:
+    """The frozen dataclass ``module.name`` of the physical parameters and options of ``entry``.
 
-    def j_target(self, target_state: np.ndarray) -> np.ndarray:
-        """j of a target state (D,), whose ignored entries may be NaN (e.g. [0, *, *, pi])."""
-        return self.j_of(np.asarray(target_state, dtype=np.float64))
+    One field per parameter (float) and option (str), in the catalog's order, with the catalog's
+    defaults. Constructing one checks every value against the catalog (a finite number within the
+    parameter's bound; an option one of its choices) and raises :class:`PilcoUserError`.
+    """
+    fields: list[tuple[str, type, Any]] = [
+        (parameter.name, float, dataclasses.field(default=parameter.default))
+        for parameter in entry.parameters
+    ]
+    fields += [
+        (option.name, str, dataclasses.field(default=option.default)) for option in entry.options
+    ]
+    units = ", ".join(f"{parameter.name} ({parameter.unit})" for parameter in entry.parameters)
+    namespace = {
+        "__doc__": f"Parameters of the {entry.kind}, as its catalog entry lists them: {units}.",
+        "__post_init__": lambda params: _check_parameters(entry, params),
+    }
+    made = dataclasses.make_dataclass(name, fields, frozen=True, namespace=namespace)
+    made.__module__ = module
+    return made
 
-    def distance(self, state: np.ndarray, target_state: np.ndarray) -> np.ndarray:
-        """|C (j(x) - j_target)| of states (..., D): the distance d the cost measures."""
-        offset = self.j_of(state) - self.j_target(target_state)
-        return np.linalg.norm(offset @ np.asarray(self.C, dtype=np.float64).T, axis=-1)
+
+def _check_parameters(entry: SystemDescription, params: Any) -> None:
+    """Raise :class:`PilcoUserError` unless the catalog admits every field of ``params``."""
+    where = f"{entry.kind} parameters"
+    for parameter in entry.parameters:
+        value, bound = getattr(params, parameter.name), parameter.bound_text
+        if not parameter.admits(value):
+            raise PilcoUserError(
+                f"{entry.kind} parameter {parameter.name} = {value!r} is not a finite number "
+                f"{bound}",
+                where,
+                f"set {parameter.name} to a {bound} number",
+            )
+    for option in entry.options:
+        value = getattr(params, option.name)
+        if value not in option.choices:
+            raise PilcoUserError(
+                f"{entry.kind} parameter {option.name} = {value!r} is not one of {option.choices}",
+                where,
+                f"use one of {', '.join(map(repr, option.choices))}",
+            )
 
 
 @dataclass(frozen=True)
@@ -68,13 +93,22 @@ class System:
     reference (see ``benchmarks/results/simulate.md``).
     """
 
-    kind: str
-    layout: StateLayout
+    catalog_entry: SystemDescription
     params_type: type
     max_substep: float
 
+    @property
+    def kind(self) -> str:
+        """The kind of the system, as task files name it (``system.kind``)."""
+        return self.catalog_entry.kind
+
+    @property
+    def layout(self) -> StateLayout:
+        """Names of the state entries and which of them are angles (the catalog entry's)."""
+        return self.catalog_entry.layout
+
     def default_params(self) -> Any:
-        """The parameters of the report's experiments (appendix C, unicycle notes)."""
+        """The parameters of the report's experiments (appendix C, ``docs/unicycle.md``)."""
         return self.params_type()
 
     def params_from_mapping(self, values: Mapping[str, Any], where: str | None = None) -> Any:
@@ -93,8 +127,12 @@ class System:
             raise PilcoUserError(error.what, where or error.where, error.fix) from None
 
     def action_names(self, params: Any) -> tuple[str, ...]:
-        """Names of the control inputs; their number is the action dimension F."""
-        raise NotImplementedError
+        """Names of the control inputs with the options of ``params`` (the catalog entry's
+        actuators); their number is the action dimension F."""
+        entry = self.catalog_entry
+        return entry.action_names(
+            {option.name: getattr(params, option.name) for option in entry.options}
+        )
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: Any) -> np.ndarray:
         """Time derivative of states (..., D) under actions (..., F) held at their value."""
@@ -111,24 +149,6 @@ class System:
     def cost_geometry(self, params: Any) -> CostGeometry:
         """The cost coordinates j and matrix C of the report's saturating cost for this system."""
         raise NotImplementedError
-
-
-def check_parameters(kind: str, params: Any, nonnegative: tuple[str, ...] = ()) -> None:
-    """Raise :class:`PilcoUserError` unless every numeric field of ``params`` is finite and positive
-    (or, for the names in ``nonnegative``, at least zero)."""
-    for field in dataclasses.fields(params):
-        value = getattr(params, field.name)
-        if isinstance(value, str):
-            continue
-        ok = isinstance(value, int | float) and math.isfinite(value)
-        ok = ok and (value >= 0 if field.name in nonnegative else value > 0)
-        if not ok:
-            bound = "at least 0" if field.name in nonnegative else "positive"
-            raise PilcoUserError(
-                f"{kind} parameter {field.name} = {value!r} is not a finite number {bound}",
-                f"{kind} parameters",
-                f"set {field.name} to a {bound} number",
-            )
 
 
 def columns(array: np.ndarray) -> list[np.ndarray]:

@@ -3,7 +3,7 @@
 State ``[x, dx, dtheta2, dtheta3, theta2, theta3]``: cart position and velocity, angular
 velocities and absolute angles of the inner and outer link, measured anticlockwise from upright.
 The links are thin rods (moment of inertia m_j l_j^2 / 12 about their midpoints); the force u
-pushes the cart and the friction force -b dx acts on it.
+("force") pushes the cart and the friction force -b dx acts on it.
 
 The equations of motion were re-derived from the Lagrangian (sympy, outside the repository).
 Departures from the text of B.3, where the text has typos:
@@ -24,45 +24,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
+from pilco_cli.catalog import CATALOG, SystemDescription
 from pilco_cli.systems.base import (
     CostGeometry,
     System,
     check_action,
-    check_parameters,
     columns,
+    params_type,
     solve_3x3,
 )
 
-
-@dataclass(frozen=True)
-class CartDoubleParams:
-    """Physical parameters (appendix B.3): masses (kg), lengths (m), friction (N s/m), g."""
-
-    m1: float = 0.5
-    m2: float = 0.5
-    m3: float = 0.5
-    l2: float = 0.6
-    l3: float = 0.6
-    b: float = 0.1
-    g: float = 9.82
-
-    def __post_init__(self) -> None:
-        check_parameters("cartdouble", self, nonnegative=("b",))
+CartDoubleParams = params_type(CATALOG["cartdouble"], "CartDoubleParams", __name__)
 
 
 @dataclass(frozen=True)
 class CartDouble(System):
     """The cart-double pendulum of section 3.7.3."""
 
-    kind: str = "cartdouble"
-    layout: StateLayout = STATE_LAYOUTS["cartdouble"]
+    catalog_entry: SystemDescription = CATALOG["cartdouble"]
     params_type: type = CartDoubleParams
     max_substep: float = 0.0015
-
-    def action_names(self, params: CartDoubleParams) -> tuple[str, ...]:
-        """One input: the horizontal force u (N) on the cart."""
-        return ("u",)
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: CartDoubleParams) -> np.ndarray:
         """d/dt [x, dx, dtheta2, dtheta3, theta2, theta3] from the 3x3 system of B.3."""

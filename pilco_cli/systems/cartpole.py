@@ -2,8 +2,8 @@
 
 State ``[x, dx, dtheta, theta]``: cart position, its velocity, the pendulum's angular velocity and
 angle, measured anticlockwise from hanging down. The pendulum is a thin rod of length l and mass
-m2 (moment of inertia m2 l^2 / 12 about its midpoint); the force u pushes the cart, and the friction
-force -b dx acts on it.
+m2 (moment of inertia m2 l^2 / 12 about its midpoint); the force u ("force") pushes the cart, and
+the friction force -b dx acts on it.
 
 The equations of motion were re-derived from the Lagrangian (B.1) (sympy, outside the repository);
 they agree with the report's final ODE, which has no typos.
@@ -15,36 +15,19 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
-from pilco_cli.systems.base import CostGeometry, System, check_action, check_parameters, columns
+from pilco_cli.catalog import CATALOG, SystemDescription
+from pilco_cli.systems.base import CostGeometry, System, check_action, columns, params_type
 
-
-@dataclass(frozen=True)
-class CartPoleParams:
-    """Physical parameters (appendix B.1): masses (kg), length (m), friction (N s/m), g (m/s^2)."""
-
-    m1: float = 0.5
-    m2: float = 0.5
-    l: float = 0.6
-    b: float = 0.1
-    g: float = 9.82
-
-    def __post_init__(self) -> None:
-        check_parameters("cartpole", self, nonnegative=("b",))
+CartPoleParams = params_type(CATALOG["cartpole"], "CartPoleParams", __name__)
 
 
 @dataclass(frozen=True)
 class CartPole(System):
     """The cart-pole system of section 3.7.1."""
 
-    kind: str = "cartpole"
-    layout: StateLayout = STATE_LAYOUTS["cartpole"]
+    catalog_entry: SystemDescription = CATALOG["cartpole"]
     params_type: type = CartPoleParams
     max_substep: float = 0.0025
-
-    def action_names(self, params: CartPoleParams) -> tuple[str, ...]:
-        """One input: the horizontal force u (N) on the cart."""
-        return ("u",)
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: CartPoleParams) -> np.ndarray:
         """d/dt [x, dx, dtheta, theta] (appendix B.1, final ODE)."""

@@ -4,10 +4,11 @@ State ``[dtheta2, dtheta3, theta2, theta3]``: angular velocities and absolute an
 and outer link, measured anticlockwise from upright. The links are thin rods (moment of inertia
 m l^2 / 12 about their midpoints).
 
-Inputs: u2 is the torque at the inner joint (ground to link 2). With ``actuated="both"`` (section
-3.7.2, second experiment) u3 is the torque at the outer joint, exerted by link 2 on link 3; its
-reaction acts on link 2, so the generalised forces of the absolute angles are (u2 - u3, u3). The
-report only writes the single-actuator case (Q = (u, 0)), which this reproduces.
+Inputs: u2 ("torque_inner") is the torque at the inner joint (ground to link 2). With
+``actuated="both"`` (section 3.7.2, second experiment) u3 ("torque_outer") is the torque at the
+outer joint, exerted by link 2 on link 3; its reaction acts on link 2, so the generalised forces
+of the absolute angles are (u2 - u3, u3). The report only writes the single-actuator case
+(Q = (u, 0)), which this reproduces.
 
 The equations of motion were re-derived from the Lagrangian (sympy, outside the repository); they
 agree with the report's linear system (B.2 end).
@@ -19,53 +20,26 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pilco_cli.errors import PilcoUserError
-from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
+from pilco_cli.catalog import CATALOG, SystemDescription
 from pilco_cli.systems.base import (
     CostGeometry,
     System,
     check_action,
-    check_parameters,
     columns,
+    params_type,
     solve_2x2,
 )
 
-ACTUATIONS = ("inner", "both")
-
-
-@dataclass(frozen=True)
-class PendubotParams:
-    """Physical parameters (appendix B.2): masses (kg), lengths (m), g (m/s^2), actuated joints."""
-
-    m2: float = 0.5
-    m3: float = 0.5
-    l2: float = 0.6
-    l3: float = 0.6
-    g: float = 9.82
-    actuated: str = "inner"
-
-    def __post_init__(self) -> None:
-        check_parameters("pendubot", self)
-        if self.actuated not in ACTUATIONS:
-            raise PilcoUserError(
-                f"pendubot parameter actuated = {self.actuated!r} is not one of {ACTUATIONS}",
-                "pendubot parameters",
-                "use 'inner' (torque at the inner joint) or 'both'",
-            )
+PendubotParams = params_type(CATALOG["pendubot"], "PendubotParams", __name__)
 
 
 @dataclass(frozen=True)
 class Pendubot(System):
     """The Pendubot of section 3.7.2, with one or two actuated joints."""
 
-    kind: str = "pendubot"
-    layout: StateLayout = STATE_LAYOUTS["pendubot"]
+    catalog_entry: SystemDescription = CATALOG["pendubot"]
     params_type: type = PendubotParams
     max_substep: float = 0.0015
-
-    def action_names(self, params: PendubotParams) -> tuple[str, ...]:
-        """("u2",) or, with both joints actuated, ("u2", "u3"): joint torques (N m)."""
-        return ("u2", "u3") if params.actuated == "both" else ("u2",)
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: PendubotParams) -> np.ndarray:
         """d/dt [dtheta2, dtheta3, theta2, theta3] from the 2x2 system at the end of B.2."""

@@ -1,8 +1,8 @@
-"""Robotic unicycle: ``shared/notes/unicycle.md`` (section 3.7.4, table C.4, cost eq. 3.47).
+"""Robotic unicycle: ``docs/unicycle.md`` (section 3.7.4, table C.4, cost eq. 3.47).
 
 State ``[dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, x, y, theta, phi, psi_w, psi_f, psi_t]``: roll,
 yaw, wheel, frame-pitch and turntable rates, the contact point, and the five angles. Inputs
-("V", "U"): turntable torque and wheel torque (N m). Friction T is zero, as in the notes, and
+V ("turntable_torque") and U ("wheel_torque"), in N m. Friction T is zero, as in the notes, and
 is left out.
 
 :meth:`Unicycle.dxdt` transcribes the notes' equations ``A q'' + b = 0``. A rigid-body check
@@ -33,39 +33,18 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
+from pilco_cli.catalog import CATALOG, SystemDescription
 from pilco_cli.systems.base import (
     CostGeometry,
     System,
     check_action,
-    check_parameters,
     columns,
+    params_type,
     solve_2x2,
     solve_3x3,
 )
 
-
-@dataclass(frozen=True)
-class UnicycleParams:
-    """Physical parameters (notes' constants table): kg, m, kg m^2, m/s^2."""
-
-    mt: float = 10.0
-    mw: float = 1.0
-    mf: float = 23.5
-    rw: float = 0.225
-    rf: float = 0.54
-    rt: float = 0.27
-    Cw: float = 0.0484
-    Aw: float = 0.0242
-    Cf: float = 0.8292
-    Bf: float = 0.4608
-    Af: float = 0.4248
-    Ct: float = 0.2
-    At: float = 1.3
-    g: float = 9.82
-
-    def __post_init__(self) -> None:
-        check_parameters("unicycle", self)
+UnicycleParams = params_type(CATALOG["unicycle"], "UnicycleParams", __name__)
 
 
 def _rates(dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, st, ct, sf, cf):
@@ -81,14 +60,9 @@ def _rates(dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, st, ct, sf, cf):
 class Unicycle(System):
     """The robotic unicycle of section 3.7.4."""
 
-    kind: str = "unicycle"
-    layout: StateLayout = STATE_LAYOUTS["unicycle"]
+    catalog_entry: SystemDescription = CATALOG["unicycle"]
     params_type: type = UnicycleParams
     max_substep: float = 0.005
-
-    def action_names(self, params: UnicycleParams) -> tuple[str, ...]:
-        """("V", "U"): turntable torque and wheel torque (N m)."""
-        return ("V", "U")
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: UnicycleParams) -> np.ndarray:
         """dz/dt from the notes: q'' = -A^{-1} b, x' = rw cos(phi) psi_w', y' = rw sin(phi) psi_w'.
