@@ -1,9 +1,9 @@
 """Long-term prediction: one step against Monte Carlo of the moment-matched chain, layer by layer,
 and the objective's gradient against central finite differences.
 
-Monte Carlo is taken stage by stage from the Gaussian the previous stage produced (the note in
-shared/notes/jax-performance.md: the Gaussian approximation of a whole step differs from the true
-non-Gaussian distribution by about 5 %; that is the method, not a bug). Given a jointly Gaussian
+Monte Carlo is taken stage by stage from the Gaussian the previous stage produced: the Gaussian
+approximation of a whole step differs from the true non-Gaussian distribution by about 5 %, and
+that is the method (moment matching, section 3.4.3), not a bug. Given a jointly Gaussian
 input, every stage is exact, so each must agree with sampling to within Monte Carlo error.
 """
 
