@@ -24,7 +24,7 @@ from pilco_cli.catalog import (
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.spec import task_from_data
 from pilco_cli.spec._introspect import field_unit
-from pilco_cli.spec.system_params import SYSTEM_MODELS
+from pilco_cli.spec.system_params import SYSTEM_MODELS, system_model
 from pilco_cli.systems import get_system
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -140,6 +140,11 @@ def test_an_outside_description_gives_its_layout_and_actions():
     assert pendulum.layout.angle_indices == (1,)
     assert pendulum.action_names() == ("torque",)
     assert pendulum.defaults() == {"l": 1.0, "mode": "a"}
+    model = system_model(pendulum)
+    spec = model(kind="pendulum", l=2.0)
+    assert (spec.l, spec.mode, spec.action_names) == (2.0, "a", ("torque",))
+    with pytest.raises(ValueError, match="greater than 0"):
+        model(kind="pendulum", l=0.0)
 
 
 @pytest.mark.parametrize(

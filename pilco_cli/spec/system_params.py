@@ -2,9 +2,10 @@
 
 Each model has the field ``kind``, then one field per physical parameter and per option of the
 system's :class:`pilco_cli.catalog.SystemDescription`, with its default, unit, meaning and bound
-(a finite number above the parameter's lower bound, or at least it where the bound is allowed;
-an option is one of its choices). Names, defaults and texts are the catalog's, so the task
-reference and the simulators cannot disagree with the loader.
+(a finite number greater than the parameter's lower bound, or equal to it where the catalog
+allows that; an option one of its choices). Names, defaults and texts are the catalog's, so the
+task reference and the simulators cannot disagree with the loader. A system described outside
+the package gets its model from the same :func:`system_model`.
 """
 
 from __future__ import annotations
@@ -41,7 +42,7 @@ def _parameter_field(parameter: Parameter) -> tuple[Any, Any]:
     return Annotated[Number, Field(**bound)], field
 
 
-def _system_model(entry: SystemDescription) -> type[SystemModel]:
+def system_model(entry: SystemDescription) -> type[SystemModel]:
     """The pydantic model of the ``system`` section for the catalog entry ``entry``."""
     fields: dict[str, Any] = {
         "kind": (Literal[entry.kind], spec_field(description="System kind.")),  # type: ignore[valid-type]
@@ -64,7 +65,7 @@ def _system_model(entry: SystemDescription) -> type[SystemModel]:
 
 
 SYSTEM_MODELS: dict[str, type[SystemModel]] = {
-    kind: _system_model(entry) for kind, entry in CATALOG.items()
+    kind: system_model(entry) for kind, entry in CATALOG.items()
 }
 """The system model of each kind of :data:`pilco_cli.catalog.CATALOG`."""
 
