@@ -230,6 +230,7 @@ _CART = (
     State("x", "m", "Position of the cart.", target=0.0),
     State("dx", "m/s", "Velocity of the cart."),
 )
+_CART_MASS = Parameter("m1", 0.5, "kg", "Mass of the cart.")
 _LINKS = ((2, "inner"), (3, "outer"))  # the report numbers the links 2 and 3
 
 
@@ -268,7 +269,7 @@ _SYSTEMS = (
         ),
         actions=(_FORCE,),
         parameters=(
-            Parameter("m1", 0.5, "kg", "Mass of the cart."),
+            _CART_MASS,
             Parameter("m2", 0.5, "kg", "Mass of the pendulum."),
             Parameter("l", 0.6, "m", "Length of the pendulum."),
             _FRICTION,
@@ -308,12 +309,7 @@ _SYSTEMS = (
         # Table C.3: x = [0, *, *, *, 2 k2 pi, 2 k3 pi].
         states=(*_CART, *_link_states("pendulum")),
         actions=(_FORCE,),
-        parameters=(
-            Parameter("m1", 0.5, "kg", "Mass of the cart."),
-            *_link_parameters("pendulum"),
-            _FRICTION,
-            _GRAVITY,
-        ),
+        parameters=(_CART_MASS, *_link_parameters("pendulum"), _FRICTION, _GRAVITY),
     ),
     SystemDescription(
         kind="unicycle",
