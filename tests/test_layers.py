@@ -20,8 +20,8 @@ PACKAGE = ROOT / "pilco_cli"
 # (``pilco_cli.record``, or ``pilco_cli.learn.__init__`` for a package's own file) or a package
 # (``pilco_cli.gp``: every module in it that no more specific entry names).
 LAYERS: tuple[tuple[str, ...], ...] = (
-    # the foundations: the version, user errors, JAX's configuration, the state layouts
-    ("pilco_cli.__init__", "pilco_cli.errors", "pilco_cli._jax", "pilco_cli.layouts"),
+    # the foundations: the version, user errors, JAX's configuration, the catalog of systems
+    ("pilco_cli.__init__", "pilco_cli.errors", "pilco_cli._jax", "pilco_cli.catalog"),
     ("pilco_cli.spec",),  # task files
     ("pilco_cli.systems",),  # the simulators
     ("pilco_cli.gp",),  # the dynamics models
