@@ -46,7 +46,7 @@ def main(num_points: int = 300, dim: int = 6, num_targets: int = 4) -> None:
     gp.fit(inputs, targets, seed=0)
     print(f"fit again (compiled): {time.perf_counter() - start:.2f} s")
 
-    pred = gp.predictive(model, pad_to=num_points)
+    pred = model.predictive(pad_to=num_points)
     mu = jnp.asarray(0.3 * rng.normal(size=dim))
     factor = rng.normal(size=(dim, dim))
     sigma = jnp.asarray(0.1 * factor @ factor.T)

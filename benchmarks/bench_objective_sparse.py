@@ -25,9 +25,8 @@ import numpy as np
 
 from pilco_cli import gp
 from pilco_cli.learn.context import build_context
-from pilco_cli.learn.data import training_set
+from pilco_cli.learn.data import measurement_variance, training_set
 from pilco_cli.learn.loop import interact
-from pilco_cli.learn.serialize import dynamics_predictive, measurement_variance
 from pilco_cli.propagate import objective_value_and_grad
 from pilco_cli.spec import load_task
 
@@ -105,7 +104,7 @@ def main() -> None:
         for m in INDUCING:
             inducing = inputs[rng.choice(n, m, replace=False)]
             model = gp.build_sparse_model(inputs, targets, hyper, inducing)
-            dynamics = dynamics_predictive(model)
+            dynamics = model.predictive()
             noise = measurement_variance(model, setup.propagated_dim)
             arguments = (
                 setup,

@@ -42,7 +42,7 @@ def dynamics(n: int, rng: np.random.Generator):
     hyper = gp.GPHyperparameters(
         np.zeros((4, 6)), np.full(4, np.log(0.3)), np.full(4, np.log(0.01))
     )
-    return gp.predictive(gp.build_model(inputs, targets, hyper))
+    return gp.build_model(inputs, targets, hyper).predictive()
 
 
 def main() -> None:

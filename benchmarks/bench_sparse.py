@@ -15,7 +15,6 @@ import numpy as np
 
 from pilco_cli import gp
 from pilco_cli._jax import jax, jnp
-from pilco_cli.gp.sparse import sparse_predictive
 from pilco_cli.gp.sparse_fit import fit_sparse
 from pilco_cli.learn.data import training_set
 from pilco_cli.systems import get_system, simulate
@@ -93,8 +92,8 @@ def main(num_points: int = 500, inducing_points: int = 250) -> None:
         return jnp.sum(mean) + jnp.sum(covariance) + jnp.sum(input_output)
 
     grad = jax.jit(jax.value_and_grad(scalar, argnums=(1, 2)))
-    full_time = best_time(grad, gp.predictive(full), mu, sigma)
-    sparse_time = best_time(grad, sparse_predictive(model), mu, sigma)
+    full_time = best_time(grad, full.predictive(), mu, sigma)
+    sparse_time = best_time(grad, model.predictive(), mu, sigma)
     print(
         f"moment matching value-and-grad: full (n={num_points}) {1e3 * full_time:.1f} ms, "
         f"sparse (M={inducing_points}) {1e3 * sparse_time:.1f} ms"

@@ -35,14 +35,9 @@ def main() -> None:
 
     from pilco_cli import gp
     from pilco_cli.evaluate import incurred_distance_and_cost, run_context
+    from pilco_cli.learn.data import measurement_variance
     from pilco_cli.learn.loop import interact, make_controller
-    from pilco_cli.learn.serialize import (
-        dynamics_from_group,
-        dynamics_predictive,
-        hyperparameters_from_group,
-        measurement_variance,
-        policy_from_group,
-    )
+    from pilco_cli.policies import policy_from_group
     from pilco_cli.store import RunDirectory
 
     np.set_printoptions(precision=3, suppress=True, linewidth=160)
@@ -51,10 +46,10 @@ def main() -> None:
     group = run.read_group(f"searches/{args.search:03d}")
     policy = policy_from_group(group["policy"])
     horizon = int(group["summary"]["horizon"])
-    stored = dynamics_from_group(group["model"])
+    stored = gp.model_from_group(group["model"])
     inputs = np.asarray(group["model"]["inputs"])
     targets = np.asarray(group["model"]["targets"])
-    hyperparameters = hyperparameters_from_group(group["model"])
+    hyperparameters = gp.hyperparameters_from_group(group["model"])
     models = {f"stored ({type(stored).__name__})": stored}
     models["full GP"] = gp.build_model(inputs, targets, hyperparameters)
     for size in args.inducing:
@@ -69,7 +64,7 @@ def main() -> None:
         prediction = context.predict(
             horizon,
             policy,
-            dynamics_predictive(model),
+            model.predictive(),
             measurement_variance(model, context.setup.propagated_dim),
         )
         cost = np.asarray(prediction.cost_mean)

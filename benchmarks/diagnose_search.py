@@ -55,23 +55,20 @@ def main() -> None:
     if args.no_warm and not args.warm_lengthscales and args.restarts == 0:
         parser.error("--no-warm leaves nothing to search: add --warm-lengthscales or --restarts")
 
+    from pilco_cli import gp
     from pilco_cli.evaluate import incurred_distance_and_cost, run_context
+    from pilco_cli.learn.data import measurement_variance
     from pilco_cli.learn.loop import interact, make_controller
     from pilco_cli.learn.policy_search import search_policy
-    from pilco_cli.learn.serialize import (
-        dynamics_from_group,
-        dynamics_predictive,
-        measurement_variance,
-        policy_from_group,
-    )
+    from pilco_cli.policies import policy_from_group
     from pilco_cli.store import RunDirectory
 
     run = RunDirectory.open(args.run_dir)
     context = run_context(run)
     group = run.read_group(f"searches/{args.search:03d}")
     horizon = int(group["summary"]["horizon"])
-    model = dynamics_from_group(group["model"])
-    dynamics = dynamics_predictive(model)
+    model = gp.model_from_group(group["model"])
+    dynamics = model.predictive()
     noise = measurement_variance(model, context.setup.propagated_dim)
     start_means, start_covs = context.start_components()
     exploration = float(context.task.cost.exploration)

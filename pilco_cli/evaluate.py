@@ -34,15 +34,12 @@ from typing import Any, NamedTuple
 
 import numpy as np
 
+from pilco_cli import gp
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.learn.context import LearningContext, Stream, build_context, stream_rng
+from pilco_cli.learn.data import measurement_variance
 from pilco_cli.learn.loop import interact, make_controller, rollout_cost
-from pilco_cli.learn.serialize import (
-    dynamics_from_group,
-    dynamics_predictive,
-    measurement_variance,
-    policy_from_group,
-)
+from pilco_cli.policies import policy_from_group
 from pilco_cli.spec import parse_task
 from pilco_cli.store import RunDirectory
 
@@ -213,11 +210,11 @@ def evaluate_run(
     states = np.asarray(result.states)
     distance, cost = incurred_distance_and_cost(context, result)
 
-    model = dynamics_from_group(group["model"])
+    model = gp.model_from_group(group["model"])
     prediction = context.predict(
         steps,
         policy,
-        dynamics_predictive(model),
+        model.predictive(),
         measurement_variance(model, context.setup.propagated_dim),
     )
     cost_mean = np.asarray(prediction.cost_mean)

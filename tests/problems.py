@@ -41,7 +41,7 @@ def random_dynamics(setup: PropagationSetup, n: int, seed: int = 0):
     hyper = gp.GPHyperparameters(
         np.log(np.full((4, dim), 1.2)), np.log(np.full(4, 0.4)), np.log(np.full(4, 0.05))
     )
-    return gp.predictive(gp.build_model(inputs, targets, hyper))
+    return gp.build_model(inputs, targets, hyper).predictive()
 
 
 def random_rbf_policy(setup: PropagationSetup, seed: int = 1):

@@ -187,7 +187,7 @@ def _weighted_moments(pred, mu, sigma, weights, model_variance):
 def test_gradients_match_central_differences(model_variance):
     rng = np.random.default_rng(18)
     model, _ = random_model(rng, 30, 3, 3)
-    pred = gp.predictive(model, pad_to=30)
+    pred = model.predictive(pad_to=30)
     mu = jnp.asarray([0.2, -0.1, 0.4])
     sigma = jnp.asarray(correlated_covariance(rng, 3, 0.6, 0.7))
     weights = (rng.normal(size=3), rng.normal(size=(3, 3)), rng.normal(size=(3, 3)))

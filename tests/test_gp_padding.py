@@ -33,8 +33,8 @@ def test_bucket_size_is_the_next_multiple_of_the_step():
 def test_padded_rows_are_exact_no_ops():
     rng = np.random.default_rng(20)
     model = conditioned_model(rng, 43)
-    exact = gp.predictive(model, pad_to=43)
-    padded = gp.predictive(model, pad_to=80)
+    exact = model.predictive(pad_to=43)
+    padded = model.predictive(pad_to=80)
     assert padded.inputs.shape == (80, 3) and padded.inv_gram.shape == (2, 80, 80)
     # Padded inputs are arbitrary: put them anywhere, including on top of the input mean.
     garbage = np.asarray(padded.inputs).copy()
@@ -88,7 +88,7 @@ def test_one_compilation_per_bucket():
     results = {}
     for n in sizes:
         model = conditioned_model(rng, n)
-        pred = gp.predictive(model)
+        pred = model.predictive()
         assert pred.inputs.shape[0] == gp.bucket_size(n)
         results[n] = counted(pred, mu, sigma)
         # The public front end pads the same way.

@@ -15,19 +15,21 @@ from hypothesis import strategies as st
 from pilco_cli import gp
 from pilco_cli._jax import jax, jnp
 from pilco_cli.gp.sparse import (
+    FitcProblem,
     build_sparse_model,
     nlml_per_target_jit,
     sparse_nlml,
-    sparse_predictive,
 )
 from pilco_cli.gp.sparse_fit import (
     _InducingObjective,
-    _Problem,
-    addition_vectors,
-    estimated_changes,
     fit_sparse,
     initial_inducing_inputs,
     optimize_inducing_inputs,
+)
+from pilco_cli.gp.swap import (
+    SwapProblem,
+    addition_vectors,
+    estimated_changes,
     removal_vectors,
     swap_inducing_inputs,
 )
@@ -112,7 +114,7 @@ def test_inducing_inputs_at_the_training_inputs_reproduce_the_full_gp():
     np.testing.assert_allclose(mean, full_mean, atol=1e-9)
     np.testing.assert_allclose(var, full_var, atol=1e-9)
     np.testing.assert_allclose(exact.nlml, full_nlml(hyper, inputs, targets), rtol=1e-11)
-    moments = moment_match_jit(sparse_predictive(exact, pad_to=25), mu, sigma)
+    moments = moment_match_jit(exact.predictive(pad_to=25), mu, sigma)
     for got, want in zip(moments, full_moments, strict=True):
         np.testing.assert_allclose(got, want, atol=1e-9)
 
@@ -125,7 +127,7 @@ def test_inducing_inputs_at_the_training_inputs_reproduce_the_full_gp():
     mean, var = default.predict(tests)
     np.testing.assert_allclose(mean, full_mean, atol=10 * relative)
     np.testing.assert_allclose(var, full_var, atol=10 * relative)
-    moments = moment_match_jit(sparse_predictive(default, pad_to=25), mu, sigma)
+    moments = moment_match_jit(default.predictive(pad_to=25), mu, sigma)
     for got, want in zip(moments, full_moments, strict=True):
         np.testing.assert_allclose(got, want, atol=10 * relative)
 
@@ -164,7 +166,7 @@ def test_moment_matching_the_sparse_representation_agrees_with_monte_carlo():
     mu = np.array([0.3, -0.2])
     sigma = np.array([[0.5, 0.2], [0.2, 0.4]])
     mean, covariance, input_output = (
-        np.asarray(value) for value in moment_match_jit(sparse_predictive(model), mu, sigma)
+        np.asarray(value) for value in moment_match_jit(model.predictive(), mu, sigma)
     )
 
     samples = rng.multivariate_normal(mu, sigma, size=400_000)
@@ -198,7 +200,7 @@ def test_moment_matching_the_sparse_representation_agrees_with_monte_carlo():
 def test_nlml_gradient_matches_finite_differences():
     rng, inputs, targets, hyper = problem(3)
     inducing = rng.normal(size=(5, DIM))
-    objective = _InducingObjective(_Problem(hyper, inputs, targets, 1e-8), inducing.shape)
+    objective = _InducingObjective(FitcProblem(hyper, inputs, targets, 1e-8), inducing.shape)
     value, gradient = objective(inducing.ravel())
     assert value == pytest.approx(sparse_nlml(hyper, inducing, inputs, targets), rel=1e-12)
     step = 1e-3
@@ -291,7 +293,7 @@ def test_one_swap_is_the_brute_force_swap_of_algorithm_5(lengthscale):
     rng, inputs, targets, hyper = problem(11, noise=0.01)
     hyper = hyper._replace(log_lengthscales=np.full((NUM_TARGETS, DIM), np.log(lengthscale)))
     start = inputs[rng.choice(NUM_POINTS, NUM_INDUCING, replace=False)]
-    state = _Problem(hyper, inputs, targets, 1e-8)
+    state = SwapProblem(hyper, inputs, targets, 1e-8)
     ones = np.ones(NUM_INDUCING)
     removals = []
     for index in range(NUM_INDUCING):
@@ -321,7 +323,7 @@ def test_one_swap_is_the_brute_force_swap_of_algorithm_5(lengthscale):
 def test_estimated_nlml_changes_are_exact_with_every_coordinate(sign):
     rng, inputs, targets, hyper = problem(7)
     inducing = rng.normal(size=(NUM_INDUCING, DIM))
-    state = _Problem(hyper, inputs, targets, 1e-8)
+    state = SwapProblem(hyper, inputs, targets, 1e-8)
     mask = np.ones(NUM_INDUCING)
     if sign > 0:
         mask[2] = 0.0  # add candidates to the set without inducing input 2
@@ -365,8 +367,8 @@ def test_estimated_nlml_changes_are_exact_with_every_coordinate(sign):
 def test_padded_inducing_rows_are_exact_no_ops():
     rng, inputs, targets, hyper = problem(8)
     model = build_sparse_model(inputs, targets, hyper, rng.normal(size=(NUM_INDUCING, DIM)))
-    exact = sparse_predictive(model, pad_to=NUM_INDUCING)
-    padded = sparse_predictive(model)
+    exact = model.predictive(pad_to=NUM_INDUCING)
+    padded = model.predictive()
     assert padded.inputs.shape == (gp.bucket_size(NUM_INDUCING), DIM)
     assert np.all(np.asarray(padded.beta)[:, NUM_INDUCING:] == 0.0)
     assert np.all(np.asarray(padded.inv_gram)[:, NUM_INDUCING:, :] == 0.0)
@@ -384,7 +386,7 @@ def test_padded_inducing_rows_are_exact_no_ops():
     for got, want in zip(grads_padded, grads_exact, strict=True):
         np.testing.assert_allclose(got, want, rtol=1e-10, atol=1e-13)
     with pytest.raises(ValueError):
-        sparse_predictive(model, pad_to=NUM_INDUCING - 1)
+        model.predictive(pad_to=NUM_INDUCING - 1)
 
 
 @pytest.mark.slow
@@ -406,9 +408,7 @@ def test_duplicated_inputs_tiny_and_full_sized_inducing_sets():
         mean, var = model.predict(tests)
         assert np.all(np.isfinite(mean)) and np.all(var >= 0.0)
         assert np.isfinite(model.nlml) and model.nlml <= model.fit_info["nlml_initial"]
-        _, covariance, _ = moment_match_jit(
-            sparse_predictive(model), jnp.zeros(DIM), 0.3 * jnp.eye(DIM)
-        )
+        _, covariance, _ = moment_match_jit(model.predictive(), jnp.zeros(DIM), 0.3 * jnp.eye(DIM))
         assert np.linalg.eigvalsh(np.asarray(covariance)).min() > 0.0
     # Coincident inducing inputs make K_MM singular: without a jitter floor the ladder adds one.
     # A pair of coincident inducing inputs with jitter delta acts as one with delta / 2, so the

@@ -13,16 +13,16 @@ function value h(x) without the observation noise sigma_eps^2.
 from __future__ import annotations
 
 from dataclasses import dataclass
-from typing import NamedTuple
+from typing import Any, NamedTuple
 
 import numpy as np
 import scipy.linalg
 
 from pilco_cli._jax import jax, jnp
+from pilco_cli.gp.jitter import with_stable_jitter
 from pilco_cli.gp.kernel import se_ard_gram_per_target
 
 BUCKET_STEP = 50
-JITTER_LADDER = (0.0, 1e-12, 1e-10, 1e-8, 1e-6, 1e-4, 1e-2, 1.0)
 
 
 class GPHyperparameters(NamedTuple):
@@ -80,20 +80,74 @@ class PredictiveGP(NamedTuple):
     log_signal_std: jnp.ndarray
 
 
-def _frozen(array: np.ndarray) -> np.ndarray:
+def frozen(array: np.ndarray) -> np.ndarray:
+    """A read-only float64 copy of ``array``: the models' arrays cannot be changed in place."""
     array = np.array(array, dtype=np.float64)
     array.flags.writeable = False
     return array
 
 
+def as_hyperparameters(hyperparameters: GPHyperparameters, shape: tuple[int, int]):
+    """float64 NumPy log-hyperparameters, checked against the (E, D) shape of the data."""
+    hyper = GPHyperparameters(*(np.asarray(value, dtype=np.float64) for value in hyperparameters))
+    if hyper.log_lengthscales.shape != shape or hyper.log_signal_std.shape != shape[:1]:
+        raise ValueError(
+            f"hyperparameters are for shape {hyper.log_lengthscales.shape}, data need {shape}"
+        )
+    return hyper
+
+
+class ConditionedGP:
+    """What the full and the sparse GP share (a mixin of :class:`GPModel` and
+    :class:`~pilco_cli.gp.sparse.SparseGPModel`, which hold ``inputs``, ``targets``,
+    ``hyperparameters`` and ``jitter`` and define ``predictive``): sizes, point prediction and
+    the stored entries common to both."""
+
+    @property
+    def input_dim(self) -> int:
+        return self.inputs.shape[1]
+
+    @property
+    def target_dim(self) -> int:
+        return self.targets.shape[1]
+
+    def predict(self, test_inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """Latent predictive mean and variance at deterministic inputs: eqs. (2.11)-(2.12) for the
+        full GP, eqs. (2.30)-(2.31) for the sparse one.
+
+        ``test_inputs`` (m, D) -> ``(mean (m, E), variance (m, E))``. The variance is that of
+        h(x), without observation noise (add ``exp(2 log_noise_std)`` for a noisy observation).
+        """
+        points = np.atleast_2d(np.asarray(test_inputs, dtype=np.float64))
+        count = points.shape[0]
+        # Both sets are padded to size buckets, so that new sizes rarely recompile.
+        padded = np.pad(points, ((0, bucket_size(max(count, 1)) - count), (0, 0)))
+        mean, variance = _predict_jit(self.predictive(), jnp.asarray(padded))
+        return np.asarray(mean)[:count], np.asarray(variance)[:count]
+
+    def _stored_conditioning(self) -> dict[str, Any]:
+        """The stored entries both GPs have (:mod:`pilco_cli.gp.dynamics`): training data,
+        log-hyperparameters and jitter."""
+        hyper = self.hyperparameters
+        return {
+            "inputs": np.asarray(self.inputs),
+            "targets": np.asarray(self.targets),
+            "log_lengthscales": np.asarray(hyper.log_lengthscales),
+            "log_signal_std": np.asarray(hyper.log_signal_std),
+            "log_noise_std": np.asarray(hyper.log_noise_std),
+            "jitter": np.asarray(self.jitter),
+        }
+
+
 @dataclass(frozen=True, eq=False)
-class GPModel:
+class GPModel(ConditionedGP):
     """E independent GPs conditioned on training data (eqs. 2.11-2.12); NumPy arrays, read-only.
 
     ``inputs`` (n, D), ``targets`` (n, E), ``hyperparameters`` (log-arrays), ``beta`` (E, n),
     ``inv_gram`` (E, n, n), ``jitter`` (E,): the jitter added to the diagonal of
     ``K + sn^2 I`` so that it factorized (0 almost always), ``fit_info``: None when the model was
-    built from given hyperparameters rather than fitted.
+    built from given hyperparameters rather than fitted. A
+    :class:`~pilco_cli.gp.dynamics.DynamicsModel`.
     """
 
     inputs: np.ndarray
@@ -109,25 +163,34 @@ class GPModel:
         return self.inputs.shape[0]
 
     @property
-    def input_dim(self) -> int:
-        return self.inputs.shape[1]
+    def inducing_inputs(self) -> None:
+        """None: a full GP has no inducing inputs."""
+        return None
 
     @property
-    def target_dim(self) -> int:
-        return self.targets.shape[1]
+    def is_sparse(self) -> bool:
+        return False
 
-    def predict(self, test_inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Latent predictive mean and variance at deterministic inputs, eqs. (2.11)-(2.12).
+    def predictive(self, pad_to: int | None = None) -> PredictiveGP:
+        """The fixed-shape :class:`PredictiveGP` of the model, padded with zero-weight rows.
 
-        ``test_inputs`` (m, D) -> ``(mean (m, E), variance (m, E))``. The variance is that of
-        h(x), without observation noise (add ``exp(2 log_noise_std)`` for a noisy observation).
+        ``pad_to=None`` pads to :func:`bucket_size` of the number of training points; pass
+        ``pad_to=model.num_points`` for no padding. Padded inputs are zeros, and their ``beta``
+        and ``inv_gram`` entries are exactly 0, so they contribute nothing to any prediction.
         """
-        points = np.atleast_2d(np.asarray(test_inputs, dtype=np.float64))
-        count = points.shape[0]
-        # Both sets are padded to size buckets, so that new sizes rarely recompile.
-        padded = np.pad(points, ((0, bucket_size(max(count, 1)) - count), (0, 0)))
-        mean, variance = _predict_jit(predictive(self), jnp.asarray(padded))
-        return np.asarray(mean)[:count], np.asarray(variance)[:count]
+        return padded_predictive(
+            self.inputs, self.beta, self.inv_gram, self.hyperparameters, pad_to
+        )
+
+    def to_group(self) -> dict[str, Any]:
+        """The stored form (:mod:`pilco_cli.gp.dynamics`): data, hyperparameters, jitter and, when
+        fitted, the fit's ``nlml``, ``iterations`` and ``jitter_retries`` per output."""
+        group = self._stored_conditioning()
+        if self.fit_info is not None:
+            group["nlml"] = np.asarray(self.fit_info.nlml)
+            group["iterations"] = np.asarray(self.fit_info.iterations)
+            group["jitter_retries"] = np.asarray(self.fit_info.jitter_retries)
+        return group
 
 
 def bucket_size(n: int, step: int = BUCKET_STEP) -> int:
@@ -140,18 +203,6 @@ def bucket_size(n: int, step: int = BUCKET_STEP) -> int:
     if n < 1:
         raise ValueError(f"bucket_size needs n >= 1, got {n}")
     return step * -(-n // step)
-
-
-def predictive(model: GPModel, pad_to: int | None = None) -> PredictiveGP:
-    """The fixed-shape :class:`PredictiveGP` of a model, padded with zero-weight rows.
-
-    ``pad_to=None`` pads to :func:`bucket_size` of the number of training points; pass
-    ``pad_to=model.num_points`` for no padding. Padded inputs are zeros, and their ``beta`` and
-    ``inv_gram`` entries are exactly 0, so they contribute nothing to any prediction.
-    """
-    return padded_predictive(
-        model.inputs, model.beta, model.inv_gram, model.hyperparameters, pad_to
-    )
 
 
 def padded_predictive(
@@ -220,21 +271,26 @@ def check_data(inputs: np.ndarray, targets: np.ndarray) -> tuple[np.ndarray, np.
 def factorize_with_jitter(matrix: np.ndarray) -> tuple[tuple[np.ndarray, bool], float]:
     """Cholesky factor of a symmetric PSD matrix, adding diagonal jitter until it factorizes.
 
-    Tries the jitter ladder ``JITTER_LADDER`` times the mean diagonal; returns the factor (as
-    ``scipy.linalg.cho_factor`` gives it) and the jitter that was added.
+    Tries the jitter ladder (:mod:`pilco_cli.gp.jitter`) times the mean diagonal; returns the
+    factor (as ``scipy.linalg.cho_factor`` gives it) and the jitter that was added.
     """
     scale = float(np.mean(np.diag(matrix)))
     scale = scale if np.isfinite(scale) and scale > 0 else 1.0
     identity = np.eye(matrix.shape[0])
-    for relative in JITTER_LADDER:
-        jitter = relative * scale
+
+    def evaluate(jitters: np.ndarray):
         try:
-            factor = scipy.linalg.cho_factor(matrix + jitter * identity, lower=True)
+            factor = scipy.linalg.cho_factor(matrix + jitters[0] * identity, lower=True)
         except np.linalg.LinAlgError:
-            continue
-        if np.all(np.isfinite(factor[0])):
-            return factor, jitter
-    raise np.linalg.LinAlgError("matrix does not factorize even with jitter equal to its diagonal")
+            return False, None
+        return np.all(np.isfinite(factor[0])), factor
+
+    jitters, factor = with_stable_jitter(
+        evaluate,
+        [scale],
+        failure="matrix does not factorize even with jitter equal to its diagonal",
+    )
+    return factor, float(jitters[0])
 
 
 @jax.jit
@@ -257,12 +313,7 @@ def build_model(
     """
     inputs, targets = check_data(inputs, targets)
     num_targets = targets.shape[1]
-    hyper = GPHyperparameters(*(np.asarray(value, dtype=np.float64) for value in hyperparameters))
-    expected = (num_targets, inputs.shape[1])
-    if hyper.log_lengthscales.shape != expected or hyper.log_signal_std.shape != expected[:1]:
-        raise ValueError(
-            f"hyperparameters are for shape {hyper.log_lengthscales.shape}, data need {expected}"
-        )
+    hyper = as_hyperparameters(hyperparameters, (num_targets, inputs.shape[1]))
     grams = np.asarray(
         _noisy_grams(
             jnp.asarray(inputs),
@@ -280,11 +331,11 @@ def build_model(
         betas.append(scipy.linalg.cho_solve(factor, targets[:, target]))
         jitters.append(jitter)
     return GPModel(
-        inputs=_frozen(inputs),
-        targets=_frozen(targets),
-        hyperparameters=GPHyperparameters(*(_frozen(value) for value in hyper)),
-        beta=_frozen(np.stack(betas)),
-        inv_gram=_frozen(np.stack(inverses)),
-        jitter=_frozen(np.array(jitters)),
+        inputs=frozen(inputs),
+        targets=frozen(targets),
+        hyperparameters=GPHyperparameters(*(frozen(value) for value in hyper)),
+        beta=frozen(np.stack(betas)),
+        inv_gram=frozen(np.stack(inverses)),
+        jitter=frozen(np.array(jitters)),
         fit_info=fit_info,
     )

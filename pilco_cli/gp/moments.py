@@ -21,7 +21,8 @@ import functools
 import numpy as np
 
 from pilco_cli._jax import jax, jnp
-from pilco_cli.gp.model import GPModel, PredictiveGP, predictive
+from pilco_cli.gp.dynamics import DynamicsModel
+from pilco_cli.gp.model import PredictiveGP
 
 
 def _spd_inverse_and_logdet(matrix: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -183,22 +184,23 @@ _moment_match_jit = jax.jit(moment_match_core, static_argnames="model_variance")
 
 
 def moment_match(
-    model: GPModel,
+    model: DynamicsModel,
     mu: np.ndarray,
     sigma: np.ndarray,
     *,
     model_variance: bool = True,
     pad_to: int | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
-    """NumPy front end of :func:`moment_match_core` for a fitted :class:`GPModel`.
+    """NumPy front end of :func:`moment_match_core` for a dynamics model, full or sparse.
 
     ``mu`` (D,), ``sigma`` (D, D) -> ``M`` (E,), ``S`` (E, E), ``C = cov[x, h(x)]`` (D, E);
     eqs. (2.16)-(2.28), latent variances (at ``sigma = 0``, ``M`` and ``diag(S)`` equal
-    :meth:`GPModel.predict` at ``mu``). The model is padded to its size bucket (``pad_to``, see
-    :func:`predictive`), so models of similar size share one compilation.
+    ``model.predict`` at ``mu``). The model is padded to its size bucket (``pad_to``, see
+    :meth:`~pilco_cli.gp.dynamics.DynamicsModel.predictive`), so models of similar size share
+    one compilation.
     """
     mean, covariance, input_output = _moment_match_jit(
-        predictive(model, pad_to=pad_to),
+        model.predictive(pad_to=pad_to),
         jnp.asarray(mu, dtype=jnp.float64),
         jnp.asarray(sigma, dtype=jnp.float64),
         model_variance=model_variance,

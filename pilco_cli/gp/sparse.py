@@ -31,18 +31,20 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from pilco_cli._jax import jax, jnp
+from pilco_cli.gp.jitter import with_stable_jitter
 from pilco_cli.gp.kernel import se_ard_gram
 from pilco_cli.gp.model import (
-    JITTER_LADDER,
+    ConditionedGP,
     GPHyperparameters,
     PredictiveGP,
-    bucket_size,
+    as_hyperparameters,
     check_data,
+    frozen,
     padded_predictive,
-    predict_core,
 )
 
 JITTER_FLOOR = 1e-8
+FITC_FAILURE = "FITC matrices do not factorize even with large jitter"
 
 
 class FitcFactors(NamedTuple):
@@ -167,47 +169,6 @@ def _conditioned(inducing, inputs, targets, hyper, jitters):
 _conditioned_jit = jax.jit(_conditioned)
 
 
-def jitter_rungs(jitter_floor: float) -> tuple[float, ...]:
-    """Relative jitters to try in order: the floor, then the full GP's larger ladder rungs."""
-    return (float(jitter_floor), *(rung for rung in JITTER_LADDER if rung > jitter_floor))
-
-
-def with_stable_jitter(evaluate, signal_variance: np.ndarray, jitter_floor: float):
-    """Call ``evaluate(jitters)`` with the smallest ladder jitter that makes each target finite.
-
-    ``evaluate`` maps absolute jitters (E,) to a tuple whose first entry holds per-target values
-    (E,); targets with a non-finite value move one rung up the ladder (times alpha^2) and the
-    call is repeated. Returns ``(jitters, result)``.
-    """
-    rungs = jitter_rungs(jitter_floor)
-    level = np.zeros(len(signal_variance), dtype=int)
-    while True:
-        jitters = np.array([rungs[i] for i in level]) * signal_variance
-        result = evaluate(jnp.asarray(jitters))
-        failed = ~np.isfinite(np.asarray(result[0]))
-        if not failed.any():
-            return jitters, result
-        if np.any(level[failed] == len(rungs) - 1):
-            raise np.linalg.LinAlgError("FITC matrices do not factorize even with large jitter")
-        level[failed] += 1
-
-
-def _frozen(array: np.ndarray) -> np.ndarray:
-    array = np.array(array, dtype=np.float64)
-    array.flags.writeable = False
-    return array
-
-
-def as_hyperparameters(hyperparameters: GPHyperparameters, shape: tuple[int, int]):
-    """float64 NumPy log-hyperparameters, checked against the (E, D) shape of the data."""
-    hyper = GPHyperparameters(*(np.asarray(value, dtype=np.float64) for value in hyperparameters))
-    if hyper.log_lengthscales.shape != shape or hyper.log_signal_std.shape != shape[:1]:
-        raise ValueError(
-            f"hyperparameters are for shape {hyper.log_lengthscales.shape}, data need {shape}"
-        )
-    return hyper
-
-
 def _jax_hyper(hyper: GPHyperparameters) -> GPHyperparameters:
     return GPHyperparameters(*(jnp.asarray(value) for value in hyper))
 
@@ -224,15 +185,55 @@ def check_inducing(inducing_inputs: np.ndarray, input_dim: int) -> np.ndarray:
     return inducing
 
 
+class FitcProblem:
+    """The data of one FITC fit with fixed hyperparameters (JAX arrays) and its exact NLML.
+
+    ``signal``: alpha^2 per target, the scale of the jitter ladder on K_MM; ``evaluations``
+    counts the calls of :meth:`nlml`.
+    """
+
+    def __init__(self, hyper, inputs, targets, jitter_floor: float) -> None:
+        self.hyper = _jax_hyper(hyper)
+        self.inputs = jnp.asarray(inputs)
+        self.targets = jnp.asarray(targets)
+        self.signal = np.exp(2.0 * np.asarray(hyper.log_signal_std))
+        self.jitter_floor = jitter_floor
+        self.evaluations = 0
+
+    def stable(self, evaluate):
+        """:func:`~pilco_cli.gp.jitter.with_stable_jitter` on this problem's K_MM ladder."""
+        return with_stable_jitter(evaluate, self.signal, self.jitter_floor, failure=FITC_FAILURE)
+
+    def nlml(self, inducing: np.ndarray, mask: np.ndarray) -> float:
+        """FITC NLML (2.29) summed over targets for inducing inputs (M, D) with a 0/1 mask (M,)."""
+        self.evaluations += 1
+        arguments = (
+            jnp.asarray(inducing),
+            jnp.asarray(mask),
+            self.inputs,
+            self.targets,
+            self.hyper,
+        )
+
+        def evaluate(jitters):
+            values = nlml_per_target_jit(*arguments, jitters)
+            return np.isfinite(np.asarray(values)), values
+
+        _, values = self.stable(evaluate)
+        return float(np.sum(values))  # values is a JAX array: np.sum calls its own sum
+
+
 @dataclass(frozen=True, eq=False)
-class SparseGPModel:
+class SparseGPModel(ConditionedGP):
     """E FITC sparse GPs with shared inducing inputs, conditioned on data (eqs. 2.29-2.31).
 
     Read-only NumPy arrays: ``inducing_inputs`` (M, D), ``inputs`` (n, D), ``targets`` (n, E),
     ``hyperparameters`` (the full GP's), ``beta`` (E, M) of eq. (2.30), ``inv_gram`` (E, M, M)
     ``= K_MM^{-1} - B^{-1}`` of eq. (2.31), ``jitter`` (E,): absolute jitter on K_MM's diagonal,
     ``nlml``: negative log marginal likelihood (2.29) summed over targets, ``fit_info``: how
-    :func:`fit_sparse` went (empty when built from given inducing inputs).
+    :func:`fit_sparse` went (empty when built from given inducing inputs). A
+    :class:`~pilco_cli.gp.dynamics.DynamicsModel`; its :meth:`predict` gives the latent mean
+    (eq. 2.30) and variance (eq. 2.31).
     """
 
     inducing_inputs: np.ndarray
@@ -251,27 +252,27 @@ class SparseGPModel:
         return self.inducing_inputs.shape[0]
 
     @property
-    def input_dim(self) -> int:
-        return self.inputs.shape[1]
+    def is_sparse(self) -> bool:
+        return True
 
-    @property
-    def target_dim(self) -> int:
-        return self.targets.shape[1]
+    def predictive(self, pad_to: int | None = None) -> PredictiveGP:
+        """The :class:`PredictiveGP` of the sparse model: inducing inputs, eq. (2.30) weights and
+        ``K_MM^{-1} - B^{-1}`` of eq. (2.31), padded with zero-weight rows as the full GP's.
 
-    def predict(self, test_inputs: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-        """Latent mean (eq. 2.30) and variance (eq. 2.31) at deterministic inputs.
-
-        ``test_inputs`` (m, D) -> ``(mean (m, E), variance (m, E))``; the variance has no
-        observation noise. Both point sets are padded to size buckets, as for the full GP.
+        ``pad_to=None`` pads to :func:`bucket_size` of M; pass ``pad_to=model.num_points`` for no
+        padding. Padded inputs are zeros with ``beta`` and ``inv_gram`` entries exactly 0.
         """
-        points = np.atleast_2d(np.asarray(test_inputs, dtype=np.float64))
-        count = points.shape[0]
-        padded = np.pad(points, ((0, bucket_size(max(count, 1)) - count), (0, 0)))
-        mean, variance = _predict_jit(sparse_predictive(self), jnp.asarray(padded))
-        return np.asarray(mean)[:count], np.asarray(variance)[:count]
+        return padded_predictive(
+            self.inducing_inputs, self.beta, self.inv_gram, self.hyperparameters, pad_to
+        )
 
-
-_predict_jit = jax.jit(predict_core)
+    def to_group(self) -> dict[str, Any]:
+        """The stored form (:mod:`pilco_cli.gp.dynamics`): data, hyperparameters, jitter, the
+        ``inducing_inputs`` and the ``sparse_nlml``."""
+        group = self._stored_conditioning()
+        group["inducing_inputs"] = np.asarray(self.inducing_inputs)
+        group["sparse_nlml"] = float(self.nlml)
+        return group
 
 
 def build_sparse_model(
@@ -304,19 +305,19 @@ def build_sparse_model(
             np.asarray(value) for value in _conditioned_jit(*arguments, jitters)
         )
         finite = np.isfinite(betas).all(axis=1) & np.isfinite(inverses).all(axis=(1, 2))
-        return np.where(finite, nlmls, np.nan), betas, inverses
+        return finite & np.isfinite(nlmls), (nlmls, betas, inverses)
 
     jitters, (nlmls, betas, inverses) = with_stable_jitter(
-        evaluate, np.exp(2.0 * hyper.log_signal_std), jitter_floor
+        evaluate, np.exp(2.0 * hyper.log_signal_std), jitter_floor, failure=FITC_FAILURE
     )
     return SparseGPModel(
-        inducing_inputs=_frozen(inducing),
-        inputs=_frozen(inputs),
-        targets=_frozen(targets),
-        hyperparameters=GPHyperparameters(*(_frozen(value) for value in hyper)),
-        beta=_frozen(betas),
-        inv_gram=_frozen(inverses),
-        jitter=_frozen(jitters),
+        inducing_inputs=frozen(inducing),
+        inputs=frozen(inputs),
+        targets=frozen(targets),
+        hyperparameters=GPHyperparameters(*(frozen(value) for value in hyper)),
+        beta=frozen(betas),
+        inv_gram=frozen(inverses),
+        jitter=frozen(jitters),
         nlml=float(np.sum(nlmls)),
         fit_info=dict(fit_info or {}),
     )
@@ -337,29 +338,5 @@ def sparse_nlml(
     inputs, targets = check_data(inputs, targets)
     inducing = check_inducing(inducing_inputs, inputs.shape[1])
     hyper = as_hyperparameters(hyperparameters, (targets.shape[1], inputs.shape[1]))
-    mask = jnp.ones(inducing.shape[0])
-    arguments = (
-        jnp.asarray(inducing),
-        mask,
-        jnp.asarray(inputs),
-        jnp.asarray(targets),
-        _jax_hyper(hyper),
-    )
-    _, (values,) = with_stable_jitter(
-        lambda jitters: (nlml_per_target_jit(*arguments, jitters),),
-        np.exp(2.0 * hyper.log_signal_std),
-        jitter_floor,
-    )
-    return float(np.sum(values))
-
-
-def sparse_predictive(model: SparseGPModel, pad_to: int | None = None) -> PredictiveGP:
-    """The :class:`PredictiveGP` of a sparse model: inducing inputs, eq. (2.30) weights and
-    ``K_MM^{-1} - B^{-1}`` of eq. (2.31), padded with zero-weight rows as the full GP's.
-
-    ``pad_to=None`` pads to :func:`bucket_size` of M; pass ``pad_to=model.num_points`` for no
-    padding. Padded inputs are zeros with ``beta`` and ``inv_gram`` entries exactly 0.
-    """
-    return padded_predictive(
-        model.inducing_inputs, model.beta, model.inv_gram, model.hyperparameters, pad_to
-    )
+    problem = FitcProblem(hyper, inputs, targets, jitter_floor)
+    return problem.nlml(inducing, np.ones(inducing.shape[0]))

@@ -16,15 +16,17 @@ import numpy as np
 import scipy.optimize
 
 from pilco_cli._jax import jax, jnp
+from pilco_cli.gp.jitter import with_stable_jitter
 from pilco_cli.gp.kernel import se_ard_gram
 from pilco_cli.gp.model import (
-    JITTER_LADDER,
     FitInfo,
     GPHyperparameters,
     GPModel,
+    as_hyperparameters,
     build_model,
     check_data,
 )
+from pilco_cli.optimize import all_finite, non_finite_step
 
 BARRIER_POWER = 30.0
 
@@ -116,27 +118,34 @@ class _JitteredObjective:
         problem = self.problem
         params_jax = jnp.asarray(params)
         scale = float(np.exp(2.0 * params[-2]) + np.exp(2.0 * params[-1]))
-        for relative in JITTER_LADDER:
+
+        def evaluate(jitters: np.ndarray):
             (value, terms), grad = _objective_value_and_grad(
                 params_jax,
                 problem.inputs,
                 problem.targets,
-                relative * scale,
+                float(jitters[0]),
                 problem.log_input_std,
                 problem.log_max_snr,
                 problem.log_max_ratio,
             )
             value, grad = float(value), np.asarray(grad, dtype=np.float64)
-            if np.isfinite(value) and np.all(np.isfinite(grad)):
-                self.max_jitter = max(self.max_jitter, relative * scale)
-                self.best_value = min(self.best_value, value)
-                self.last_terms = (float(terms[0]), float(terms[1]))
-                return value, grad
-            self.retries += 1
-        # Unreachable for finite data (jitter equal to the diagonal makes K positive definite);
-        # a large finite value sends the line search back.
-        self.last_terms = (np.nan, np.nan)
-        return float(self.best_value + 1e10), np.zeros_like(params)
+            ok = all_finite(value, grad)
+            if not ok:
+                self.retries += 1
+            return ok, (value, terms, grad)
+
+        try:
+            jitters, (value, terms, grad) = with_stable_jitter(evaluate, [scale])
+        except np.linalg.LinAlgError:
+            # Unreachable for finite data (jitter equal to the diagonal makes K positive
+            # definite); a large finite value sends the line search back.
+            self.last_terms = (np.nan, np.nan)
+            return non_finite_step(params, above=self.best_value)
+        self.max_jitter = max(self.max_jitter, float(jitters[0]))
+        self.best_value = min(self.best_value, value)
+        self.last_terms = (float(terms[0]), float(terms[1]))
+        return value, grad
 
 
 def _minimize_output(
@@ -242,12 +251,7 @@ def fit(
         warm = False
     else:
         warm = True
-    init = GPHyperparameters(*(np.asarray(value, dtype=np.float64) for value in init))
-    if init.log_lengthscales.shape != (num_targets, num_inputs):
-        raise ValueError(
-            f"init hyperparameters have shape {init.log_lengthscales.shape}, "
-            f"data need {(num_targets, num_inputs)}"
-        )
+    init = as_hyperparameters(init, (num_targets, num_inputs))
     rng = np.random.default_rng(seed)
     inputs_jax = jnp.asarray(inputs)
 

@@ -9,6 +9,8 @@ Conventions (report sections 3.3 and 3.7.1):
 - Dynamics GP inputs are the policy inputs, then the previous action under first-order hold (the
   augmented state of section 3.7.1, u_{-1} = 0), then the action; targets are the state
   differences Delta_t = x_{t+1} - x_t (3.3) of the measured states, angles unwrapped.
+- So the GP's noise is that of a difference of two measurements: the propagation's measurement
+  noise is half of it (:func:`measurement_variance`).
 """
 
 from __future__ import annotations
@@ -18,6 +20,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from pilco_cli._jax import jnp
+from pilco_cli.gp import DynamicsModel
 from pilco_cli.trig import angle_matrix, augment, replace_angles_indices
 
 
@@ -71,3 +74,14 @@ def training_set(
         inputs.append(x)
         targets.append(y)
     return np.vstack(inputs), np.vstack(targets)
+
+
+def measurement_variance(model: DynamicsModel, propagated_dim: int) -> np.ndarray:
+    """The measurement noise the policy sees in the propagation, per propagated-state entry.
+
+    The GP's targets are differences of two measured states, so its learned noise variance is
+    about twice the measurement noise variance: half of it (as PILCO's implementation does), and
+    0 for the previous action under first-order hold (it is known exactly).
+    """
+    variance = 0.5 * np.exp(2.0 * np.asarray(model.hyperparameters.log_noise_std))
+    return np.concatenate([variance, np.zeros(propagated_dim - variance.size)])

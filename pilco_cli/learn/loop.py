@@ -22,17 +22,9 @@ import numpy as np
 
 from pilco_cli import gp
 from pilco_cli.learn.context import LearningContext, Stream, stream_rng
-from pilco_cli.learn.data import policy_features, training_set
+from pilco_cli.learn.data import measurement_variance, policy_features, training_set
 from pilco_cli.learn.policy_search import search_policy
-from pilco_cli.learn.serialize import (
-    dynamics_predictive,
-    hyperparameters_from_group,
-    measurement_variance,
-    model_group,
-    policy_from_group,
-    policy_group,
-)
-from pilco_cli.policies import policy_actions
+from pilco_cli.policies import policy_actions, policy_from_group, policy_to_group
 from pilco_cli.systems.integrate import simulate
 
 if TYPE_CHECKING:  # the run directory is passed in: the store is a layer above learning
@@ -170,7 +162,7 @@ def train(
         last = run.read_group(f"searches/{searches[-1]}")
         policy = policy_from_group(last["policy"])
         horizon = int(last["summary"]["next_horizon"])
-        hyperparameters = hyperparameters_from_group(last["model"])
+        hyperparameters = gp.hyperparameters_from_group(last["model"])
         inducing = last["model"].get("inducing_inputs")
         policy_rollouts = sum(1 for r in run.rollouts() if r.kind == "policy")
         if policy_rollouts < len(searches):
@@ -182,7 +174,7 @@ def train(
             context, run, search, policy, horizon, hyperparameters, inducing, restarts, on_event
         )
         hyperparameters = dynamics_model.hyperparameters
-        inducing = getattr(dynamics_model, "inducing_inputs", None)
+        inducing = dynamics_model.inducing_inputs
         summaries.append(summary)
         _apply_policy(context, run, policy, search, horizon, on_event)
     return summaries
@@ -269,7 +261,7 @@ def _one_search(
     fit_seconds = time.perf_counter() - began
     on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
 
-    dynamics = dynamics_predictive(model)
+    dynamics = model.predictive()
     noise = measurement_variance(model, context.setup.propagated_dim)
     start_means, start_covs = context.start_components()
 
@@ -307,7 +299,7 @@ def _one_search(
     summary = {
         "search": search,
         "n": len(inputs),
-        "sparse": isinstance(model, gp.SparseGPModel),
+        "sparse": model.is_sparse,
         "horizon": horizon,
         "next_horizon": next_horizon,
         "objective": result.objective,
@@ -328,8 +320,8 @@ def _one_search(
         f"searches/{search:03d}",
         {
             "summary": summary,
-            "model": {**model_group(model), "cold_refits": cold_refits},
-            "policy": policy_group(policy),
+            "model": {**model.to_group(), "cold_refits": cold_refits},
+            "policy": policy_to_group(policy),
             "prediction": {
                 "state_mean": np.asarray(prediction.state_mean),
                 "state_cov": np.asarray(prediction.state_cov),

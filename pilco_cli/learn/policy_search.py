@@ -29,10 +29,10 @@ from jax.flatten_util import ravel_pytree
 
 from pilco_cli._jax import jnp
 from pilco_cli.gp.moments import PredictiveGP
+from pilco_cli.optimize import NON_FINITE_PENALTY, all_finite, non_finite_step
 from pilco_cli.policies import PolicyConfig
 from pilco_cli.propagate import PropagationSetup, objective_value_and_grad
 
-_NON_FINITE_PENALTY = 1e10
 EVALUATIONS_PER_ITERATION = 2  # the evaluation budget of one search, per allowed iteration
 
 
@@ -95,8 +95,8 @@ class _Objective:
         grad_flat = np.mean(
             [np.asarray(ravel_pytree(g)[0], dtype=np.float64) for _, g in results], axis=0
         )
-        if not np.isfinite(value) or not np.all(np.isfinite(grad_flat)):
-            return _NON_FINITE_PENALTY, np.zeros_like(grad_flat)
+        if not all_finite(value, grad_flat):
+            return non_finite_step(grad_flat)
         return value, grad_flat
 
 
@@ -223,7 +223,7 @@ def _search(
     if fallback_policy is not None:
         probe = new_objective(start_policy)
         start_value, _ = probe(np.asarray(ravel_pytree(start_policy)[0]))
-        if start_value >= _NON_FINITE_PENALTY:
+        if start_value >= NON_FINITE_PENALTY:
             start_policy, recovered = fallback_policy, "fresh start"
     template_flat, _ = ravel_pytree(start_policy)
     template_flat = np.asarray(template_flat, dtype=np.float64)
@@ -267,7 +267,7 @@ def _search(
     initial_objective = outcomes[0][1]
     best_flat = np.asarray(result.x)
     best_value = float(result.fun)
-    if not np.isfinite(best_value) or best_value >= _NON_FINITE_PENALTY:
+    if not np.isfinite(best_value) or best_value >= NON_FINITE_PENALTY:
         best_flat, best_value = template_flat, initial_objective
         recovered = ", ".join(filter(None, [recovered, "kept start"]))
     elif best_value > initial_objective:

@@ -12,6 +12,9 @@ from __future__ import annotations
 
 from dataclasses import dataclass
 from functools import partial
+from typing import Any
+
+import numpy as np
 
 from pilco_cli._jax import jax, jnp
 from pilco_cli.errors import PilcoUserError
@@ -44,7 +47,9 @@ __all__ = [
     "init_linear_policy",
     "init_rbf_policy",
     "policy_actions",
+    "policy_from_group",
     "policy_moments",
+    "policy_to_group",
     "preliminary_actions",
     "preliminary_moments",
     "prepare_policy",
@@ -55,6 +60,7 @@ __all__ = [
 ]
 
 Policy = LinearPolicy | RBFPolicy
+_KINDS = {"rbf": RBFPolicy, "linear": LinearPolicy}
 
 
 @dataclass(frozen=True)
@@ -159,3 +165,24 @@ def prepared_policy_moments(
     if isinstance(prepared, PredictiveGP):
         return rbf_moments_from_predictive(prepared, config.u_max, mean, cov)
     raise _unknown(prepared)
+
+
+def policy_to_group(policy: Policy) -> dict[str, Any]:
+    """The stored form of a policy (``policy/`` of ``/searches/NNN/``): its ``kind`` ("rbf" |
+    "linear") and one float64 array per parameter (``centres``, ``pseudo_targets``,
+    ``log_lengthscales`` or ``weights``, ``offset``)."""
+    kind = next((name for name, cls in _KINDS.items() if isinstance(policy, cls)), None)
+    if kind is None:
+        raise _unknown(policy)
+    group: dict[str, Any] = {"kind": kind}
+    for name, value in policy._asdict().items():
+        group[name] = np.asarray(value, dtype=np.float64)
+    return group
+
+
+def policy_from_group(group: dict[str, Any]) -> Policy:
+    """The policy stored by :func:`policy_to_group` (``kind`` may be stored as bytes)."""
+    kind = group["kind"]
+    kind = kind.decode() if isinstance(kind, bytes) else str(kind)
+    cls = _KINDS[kind]
+    return cls(**{name: np.asarray(group[name], dtype=np.float64) for name in cls._fields})
