@@ -19,7 +19,9 @@ from pilco_cli.policies import (
     init_linear_policy,
     init_rbf_policy,
     policy_actions,
+    policy_from_group,
     policy_moments,
+    policy_to_group,
     preliminary_actions,
     preliminary_moments,
     squash,
@@ -221,3 +223,21 @@ def test_policy_config_rejects_bad_bounds():
         PolicyConfig(u_max=(1.0, 0.0))
     with pytest.raises(PilcoUserError, match="noise_std"):
         PolicyConfig(u_max=(1.0,), noise_std=0.0)
+
+
+def test_stored_policies_round_trip_exactly():
+    rng = np.random.default_rng(4)
+    policies = [
+        init_rbf_policy(rng, 5, np.zeros(3), 0.2 * np.eye(3), 2),
+        init_linear_policy(rng, 3, 2),
+    ]
+    for policy, kind in zip(policies, ["rbf", "linear"], strict=True):
+        group = policy_to_group(policy)
+        assert group["kind"] == kind and list(group)[1:] == list(policy._fields)
+        for stored_kind in (kind, kind.encode()):  # HDF5 may hand back bytes
+            restored = policy_from_group({**group, "kind": stored_kind})
+            assert type(restored) is type(policy)
+            for got, want in zip(restored, policy, strict=True):
+                assert np.asarray(got).tobytes() == np.asarray(want).tobytes()
+    with pytest.raises(TypeError):
+        policy_to_group(object())

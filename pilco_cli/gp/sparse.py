@@ -200,6 +200,11 @@ class FitcProblem:
         self.jitter_floor = jitter_floor
         self.evaluations = 0
 
+    def arguments(self, inducing, mask) -> tuple:
+        """``(inducing, mask, inputs, targets, hyper)`` as JAX arrays: the leading arguments of
+        the jitted FITC functions (their last one is the jitters)."""
+        return (jnp.asarray(inducing), jnp.asarray(mask), self.inputs, self.targets, self.hyper)
+
     def stable(self, evaluate):
         """:func:`~pilco_cli.gp.jitter.with_stable_jitter` on this problem's K_MM ladder."""
         return with_stable_jitter(evaluate, self.signal, self.jitter_floor, failure=FITC_FAILURE)
@@ -207,13 +212,7 @@ class FitcProblem:
     def nlml(self, inducing: np.ndarray, mask: np.ndarray) -> float:
         """FITC NLML (2.29) summed over targets for inducing inputs (M, D) with a 0/1 mask (M,)."""
         self.evaluations += 1
-        arguments = (
-            jnp.asarray(inducing),
-            jnp.asarray(mask),
-            self.inputs,
-            self.targets,
-            self.hyper,
-        )
+        arguments = self.arguments(inducing, mask)
 
         def evaluate(jitters):
             values = nlml_per_target_jit(*arguments, jitters)

@@ -54,7 +54,7 @@ class _InducingObjective:
 
         def evaluate(jitters):
             (total, values), grad = _total_value_and_grad(
-                inducing, self.mask, problem.inputs, problem.targets, problem.hyper, jitters
+                *problem.arguments(inducing, self.mask), jitters
             )
             # A non-finite gradient with finite values moves every target up the ladder.
             ok = np.isfinite(np.asarray(values)) & np.all(np.isfinite(np.asarray(grad)))

@@ -144,13 +144,7 @@ class SwapProblem(FitcProblem):
     def statistics(self, inducing: np.ndarray, mask: np.ndarray):
         """``(jitters, [Gamma, G, a, diag C^{-1}, V, L^{-1}])`` of :func:`_statistics`, per target
         (stacked, NumPy), with the ladder jitters that made every target's K_MM factorize."""
-        arguments = (
-            jnp.asarray(inducing),
-            jnp.asarray(mask),
-            self.inputs,
-            self.targets,
-            self.hyper,
-        )
+        arguments = self.arguments(inducing, mask)
 
         def evaluate(jitters):
             result = _statistics_jit(*arguments, jitters)

@@ -8,7 +8,8 @@ independent searches nearly double the throughput on two cores.
 Recovery from numerical trouble, recorded in :class:`SearchResult`:
 
 - a non-finite objective or gradient at a trial point is reported to L-BFGS-B as a very large value
-  with a zero gradient, so its line search backs off instead of crashing;
+  with a zero gradient (:mod:`pilco_cli.optimize`), so its line search backs off instead of
+  crashing;
 - a search that ends with a non-finite objective, or worse than where it started, returns its
   starting parameters (``recovered = "kept start"``);
 - restarts from fresh random initialisations (``restart_policies``) guard against poor local
