@@ -120,10 +120,10 @@ class LearningContext:
     def propagation_model(self, model) -> tuple[Any, np.ndarray]:
         """The dynamics model (full or sparse GP) as the propagation uses it: its padded
         predictive representation and the measurement noise variance the policy sees
-        (:mod:`pilco_cli.learn.serialize`, called from here only)."""
-        from pilco_cli.learn.serialize import dynamics_predictive, measurement_variance
+        (:func:`pilco_cli.learn.data.measurement_variance`)."""
+        from pilco_cli.learn.data import measurement_variance
 
-        return dynamics_predictive(model), measurement_variance(model, self.setup.propagated_dim)
+        return model.predictive(), measurement_variance(model, self.setup.propagated_dim)
 
     def initial_policy(self, rng: np.random.Generator | None = None):
         """Footnote 20 of section 3.7: linear weights ~ N(0, 0.01); RBF centres from the

@@ -21,7 +21,13 @@ PACKAGE = ROOT / "pilco_cli"
 # (``pilco_cli.gp``: every module in it that no more specific entry names).
 LAYERS: tuple[tuple[str, ...], ...] = (
     # the foundations: the version, user errors, JAX's configuration, the catalog of systems
-    ("pilco_cli.__init__", "pilco_cli.errors", "pilco_cli._jax", "pilco_cli.catalog"),
+    (
+        "pilco_cli.__init__",
+        "pilco_cli.errors",
+        "pilco_cli._jax",
+        "pilco_cli.optimize",
+        "pilco_cli.catalog",
+    ),
     ("pilco_cli.spec",),  # task files
     ("pilco_cli.systems",),  # the simulators
     ("pilco_cli.gp",),  # the dynamics models
@@ -35,7 +41,6 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "pilco_cli.learn.__init__",
     ),
     ("pilco_cli.propagate",),  # long-term prediction and the objective
-    ("pilco_cli.learn.serialize",),  # stored forms of models and policies
     ("pilco_cli.h5tree",),  # nested dicts as HDF5 groups
     ("pilco_cli.durable", "pilco_cli.record"),  # durable files; the layout of run.h5
     ("pilco_cli.store",),  # the run directory: typed records in durable files
