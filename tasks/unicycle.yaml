@@ -1,6 +1,6 @@
 # Robotic unicycle: balance it with a linear policy on both torques, zero-order-hold control.
 # Report: section 3.7.4, Table C.4 (parameters), Table 3.12 (results: 93.2 % success, 6.8 %
-# falls); equations, constants and task details in shared/notes/unicycle.md.
+# falls); equations, constants and task details in docs/unicycle.md.
 # Simulator state (12-D) [dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, x, y, theta, phi, psi_w, psi_f,
 # psi_t]; the report's learned 10-D state drops the contact point x, y; ours also drops phi,
 # psi_w and psi_t (model.learned_state, below).
@@ -67,7 +67,7 @@ model:
   # Departure from section 3.7.4: the report's learned state is 10-D (all five angles, as sines
   # and cosines); we leave out the heading phi, the wheel angle psi_w and the turntable angle
   # psi_t, as the report leaves out the contact point: no equation of motion depends on them
-  # (shared/notes/unicycle.md: only their rates enter), nor does the cost (theta, psi_f), so the
+  # (docs/unicycle.md: only their rates enter), nor does the cost (theta, psi_f), so the
   # 7-D state is Markov and a policy gains nothing from them. With them, the linear policy's
   # torque depended on sin/cos of angles that grow without bound while the unicycle rolls and
   # turns, and 2 of 3 seeds fell 15-30 s into the test rollouts

@@ -3,7 +3,7 @@
 # seeds balanced for 30 s; the shipped task now leaves out phi, psi_w and psi_t.
 # Robotic unicycle: balance it with a linear policy on both torques, zero-order-hold control.
 # Report: section 3.7.4, Table C.4 (parameters), Table 3.12 (results: 93.2 % success, 6.8 %
-# falls); equations, constants and task details in shared/notes/unicycle.md.
+# falls); equations, constants and task details in docs/unicycle.md.
 # Simulator state (12-D) [dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, x, y, theta, phi, psi_w, psi_f,
 # psi_t]; the report's learned 10-D state drops the contact point x, y (model.learned_state).
 name: unicycle-full-state
