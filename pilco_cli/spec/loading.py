@@ -8,11 +8,14 @@ dotted path of the field (``cost.width``) or the line and column, the reason and
 from __future__ import annotations
 
 import difflib
+import math
+import os
 import re
+import stat
 import typing
 from collections.abc import Mapping
 from pathlib import Path
-from typing import Any
+from typing import Any, NoReturn
 
 import yaml
 from pydantic import ValidationError
@@ -27,6 +30,16 @@ from pilco_cli.spec._introspect import (
     union_member,
     union_members,
 )
+from pilco_cli.spec.limits import (
+    LIMITS_DOC,
+    MAX_FILE_BYTES,
+    MAX_INTEGER,
+    MAX_INTEGER_LITERAL,
+    MAX_NESTING,
+    MAX_VALUES,
+    MIN_INTEGER,
+    integer_out_of_range,
+)
 from pilco_cli.spec.task import Task
 
 _YAML_FLOAT = re.compile(
@@ -40,7 +53,39 @@ _YAML_FLOAT = re.compile(
 
 
 class _TaskLoader(yaml.SafeLoader):
-    """Safe YAML loader that reads ``1e-4`` as a number and rejects duplicate keys."""
+    """Safe YAML loader that reads ``1e-4`` as a number, rejects duplicate keys, and refuses
+    input past the limits (nesting, integer size) with a :class:`PilcoUserError` at its line."""
+
+    source = "<text>"
+    _nesting = 0
+
+    def _refuse(self, what: str, mark: yaml.Mark | None, fix: str | None = LIMITS_DOC) -> NoReturn:
+        where = f"{self.source}:{mark.line + 1}:{mark.column + 1}" if mark else self.source
+        raise PilcoUserError(what, where, fix)
+
+    def compose_node(self, parent: Any, index: Any) -> Any:
+        if not self.check_event(yaml.SequenceStartEvent, yaml.MappingStartEvent):
+            return super().compose_node(parent, index)
+        if self._nesting >= MAX_NESTING:
+            levels = f"nests deeper than {MAX_NESTING} levels of mappings and lists"
+            self._refuse(levels, self.peek_event().start_mark)
+        self._nesting += 1
+        try:
+            return super().compose_node(parent, index)
+        finally:
+            self._nesting -= 1
+
+    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
+        try:
+            return super().construct_object(node, deep=deep)
+        except (ValueError, ArithmeticError, TypeError) as error:  # e.g. !!float x, 2001-02-30
+            self._refuse(f"invalid value: {error}", node.start_mark, "correct or quote it")
+
+    def construct_yaml_int(self, node: yaml.ScalarNode) -> int:
+        literal = str(node.value).replace("_", "")
+        if len(literal) > MAX_INTEGER_LITERAL:  # int() of a long literal is slow or refused
+            self._refuse(integer_out_of_range(len(literal), literal), node.start_mark)
+        return super().construct_yaml_int(node)
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[Any] = set()
@@ -56,30 +101,77 @@ class _TaskLoader(yaml.SafeLoader):
 
 
 _TaskLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML_FLOAT, list("-+0123456789."))
+_TaskLoader.add_constructor("tag:yaml.org,2002:int", _TaskLoader.construct_yaml_int)
+
+_FILE_KINDS = {
+    stat.S_IFIFO: "a FIFO (named pipe)",
+    stat.S_IFCHR: "a character device",
+    stat.S_IFBLK: "a block device",
+    stat.S_IFSOCK: "a socket",
+}
 
 
 def load_task(path: str | Path) -> Task:
-    """Read, parse and validate the task file at ``path``."""
+    """Read, parse and validate the task file at ``path``: a regular file of at most
+    :data:`~pilco_cli.spec.limits.MAX_FILE_BYTES` bytes of UTF-8 text."""
     source = str(path)
     try:
-        text = Path(path).read_text(encoding="utf-8")
+        data = _read_regular_file(path, source)
     except FileNotFoundError:
         raise PilcoUserError("task file not found", source, "check the path") from None
-    except IsADirectoryError:
-        raise PilcoUserError("is a directory, not a task file", source) from None
+    except OSError as error:
+        raise PilcoUserError(f"cannot read: {error.strerror}", source) from None
+    except ValueError:  # a NUL character in the path
+        raise PilcoUserError("cannot read: the path holds a NUL character", source) from None
+    try:
+        text = data.decode("utf-8")
     except UnicodeDecodeError as error:
         raise PilcoUserError(
             f"not UTF-8 text (byte {error.start})", source, "save the file as UTF-8"
         ) from None
-    except OSError as error:
-        raise PilcoUserError(f"cannot read: {error.strerror}", source) from None
-    return parse_task(text, source)
+    return parse_task(text.replace("\r\n", "\n").replace("\r", "\n"), source)
+
+
+def _read_regular_file(path: str | Path, source: str) -> bytes:
+    """The bytes of ``path`` if it is a regular file within the size limit. The type is
+    checked before opening and again on the open descriptor, which is opened non-blocking: a
+    FIFO put in its place meanwhile cannot make the read wait."""
+    _check_file_type(os.stat(path), source)
+    descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
+    with os.fdopen(descriptor, "rb") as handle:
+        _check_file_type(os.fstat(descriptor), source)
+        data = handle.read(MAX_FILE_BYTES + 1)
+    _check_size(len(data), source)
+    return data
+
+
+def _check_file_type(info: os.stat_result, source: str) -> None:
+    if stat.S_ISDIR(info.st_mode):
+        raise PilcoUserError("is a directory, not a task file", source)
+    if not stat.S_ISREG(info.st_mode):
+        kind = _FILE_KINDS.get(stat.S_IFMT(info.st_mode), "not a regular file")
+        raise PilcoUserError(
+            f"is {kind}, not a regular file", source, "give the path of a YAML task file"
+        )
+    _check_size(info.st_size, source)
+
+
+def _check_size(size: int, source: str) -> None:
+    if size > MAX_FILE_BYTES:
+        raise PilcoUserError(
+            f"is larger than the limit of {MAX_FILE_BYTES:,} bytes for a task file",
+            source,
+            LIMITS_DOC,
+        )
 
 
 def parse_task(text: str, source: str = "<text>") -> Task:
     """Parse YAML ``text`` (named ``source`` in errors) and validate it as a task."""
+    _check_size(len(text.encode("utf-8", "surrogatepass")), source)
+    loader = _TaskLoader(text)  # a SafeLoader subclass, as yaml.load(text, _TaskLoader) makes
+    loader.source = source
     try:
-        data = yaml.load(text, Loader=_TaskLoader)  # a SafeLoader subclass
+        data = loader.get_single_data()
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark or error.context_mark
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
@@ -88,6 +180,8 @@ def parse_task(text: str, source: str = "<text>") -> Task:
         raise PilcoUserError(f"YAML syntax error: {problem}", where, fix) from None
     except yaml.YAMLError as error:
         raise PilcoUserError(f"YAML syntax error: {error}", source) from None
+    finally:
+        loader.dispose()
     if data is None:
         raise PilcoUserError("the task file is empty", source, "see docs/task-reference.md")
     return task_from_data(data, source)
@@ -95,12 +189,48 @@ def parse_task(text: str, source: str = "<text>") -> Task:
 
 def task_from_data(data: Any, source: str = "<data>") -> Task:
     """Validate already-parsed task data (nested dicts and lists) into a :class:`Task`."""
+    _check_structure(data, source)
     try:
         return Task.model_validate(data)
     except ValidationError as error:
         raise _user_error(error, source) from None
     except RecursionError:
         raise PilcoUserError("the task nests too deeply (a recursive alias?)", source) from None
+
+
+def _check_structure(data: Any, source: str) -> None:
+    """Refuse data nested deeper than :data:`~pilco_cli.spec.limits.MAX_NESTING` levels (also
+    a recursive alias), with more than :data:`~pilco_cli.spec.limits.MAX_VALUES` values, or
+    with an integer outside 64 bits, before pydantic (or an error message) walks it."""
+
+    def refuse(path: tuple[Any, ...], what: str) -> NoReturn:
+        raise PilcoUserError(what, f"{source}: {_dotted(path) or '(top level)'}", LIMITS_DOC)
+
+    def check_integer(value: Any, path: tuple[Any, ...]) -> None:
+        if isinstance(value, int) and not isinstance(value, bool):
+            if not MIN_INTEGER <= value <= MAX_INTEGER:
+                digits = math.floor(math.log10(abs(value))) + 1  # str() refuses 4,300+
+                refuse(path, integer_out_of_range(digits, str(value) if digits <= 30 else ""))
+
+    stack: list[tuple[Any, tuple[Any, ...], int]] = [(data, (), 0)]
+    count = 0
+    while stack:
+        value, path, depth = stack.pop()
+        count += 1
+        if count > MAX_VALUES:
+            refuse((), f"holds more than {MAX_VALUES:,} values (each use of an alias counts)")
+        check_integer(value, path)
+        if not isinstance(value, dict | list | tuple | set | frozenset):
+            continue
+        if depth >= MAX_NESTING:
+            nests = f"nests deeper than {MAX_NESTING} levels of mappings and lists"
+            refuse(path, f"{nests} (a recursive alias?)")
+        if isinstance(value, dict):
+            for key, child in value.items():
+                check_integer(key, path)
+                stack.append((child, (*path, key), depth + 1))
+        else:
+            stack.extend((child, (*path, index), depth + 1) for index, child in enumerate(value))
 
 
 def dump_task(task: Task) -> str:
@@ -164,7 +294,7 @@ def _describe(detail: Mapping[str, Any]) -> tuple[str, str, str | None]:
         return path, "required key is missing", fix
     if kind == "extra_forbidden":
         allowed = _allowed_keys(loc[:-1])
-        key = str(loc[-1])
+        key = _short_key(loc[-1])
         close = difflib.get_close_matches(key, allowed, n=1)
         hint = f"did you mean '{close[0]}'? " if close else ""
         return path, f"unknown key '{key}'", f"{hint}allowed keys: {', '.join(allowed)}"
@@ -172,9 +302,13 @@ def _describe(detail: Mapping[str, Any]) -> tuple[str, str, str | None]:
         tags = ", ".join(map(str, union_members(annotation_at(Task, loc))))
         got = f"unknown kind {_short(context['tag'])}" if "tag" in context else "kind is missing"
         return f"{path}.kind" if path else "kind", got, f"set kind to one of: {tags}"
-    if kind == "string_pattern_mismatch":
-        reason = "must start with a letter or digit and hold only letters, digits, '_-.'"
-        return path, f"{reason}, got {_short(value)}", None
+    if kind == "less_than_equal":
+        limit = context["le"]
+        return (
+            path,
+            f"{_short(value)} is over the limit of {limit}",
+            f"use at most {limit}; {LIMITS_DOC}",
+        )
     if kind in _TYPE_NAMES:
         return path, f"must be {_TYPE_NAMES[kind]}, got {_short(value)}", None
     message = str(detail["msg"]).replace("Input should be", "must be")
@@ -185,8 +319,8 @@ def _describe(detail: Mapping[str, Any]) -> tuple[str, str, str | None]:
 def _file_path(loc: tuple[Any, ...]) -> str:
     """Dotted path of ``loc`` in the file: pydantic's location without the union tags it
     inserts after each discriminated union (``system.cartpole.m1`` is ``system.m1``)."""
-    return ".".join(
-        str(key) for position, key in enumerate(loc) if not _is_union_tag(loc[:position], key)
+    return _dotted(
+        tuple(key for position, key in enumerate(loc) if not _is_union_tag(loc[:position], key))
     )
 
 
@@ -207,6 +341,16 @@ def _field_description(loc: tuple[Any, ...]) -> str | None:
     text = text[:1].lower() + text[1:]
     unit = field_unit(field)
     return f"{text}, in {unit}" if unit else text
+
+
+def _dotted(path: tuple[Any, ...]) -> str:
+    keys = [_short_key(key) for key in path]
+    return ".".join(keys if len(keys) <= 8 else [*keys[:8], "..."])
+
+
+def _short_key(key: Any) -> str:
+    text = str(key)
+    return text if len(text) <= 40 else text[:37] + "..."
 
 
 def _short(value: Any) -> str:
