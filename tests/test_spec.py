@@ -25,6 +25,7 @@ from pilco_cli.spec import (
     parse_task,
     task_from_data,
 )
+from pilco_cli.spec.limits import MAX_STEPS
 from pilco_cli.spec.reference import BEGIN_MARKER, END_MARKER, reference_markdown, task_rows
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -307,7 +308,7 @@ def test_fractional_durations_are_rejected_with_the_neighbours(seconds: float, d
 
 @settings(max_examples=200, deadline=None)
 @given(
-    steps=st.integers(min_value=1, max_value=100_000),
+    steps=st.integers(min_value=1, max_value=MAX_STEPS),
     dt=st.sampled_from([0.001, 0.01, 0.025, 0.05, 0.075, 0.1, 0.2, 1 / 3]),
 )
 def test_any_multiple_of_dt_converts_back(steps: int, dt: float) -> None:

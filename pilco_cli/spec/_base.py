@@ -1,4 +1,5 @@
-"""Building blocks of the task models: the frozen base model, strict scalar types, field helper.
+"""Building blocks of the task models: the frozen base model, strict scalar types (bounded ones
+for counts), field helper.
 
 Numbers are strict (a YAML string or boolean is not a number), finite (no ``.nan``/``.inf``) and
 integers are never silently truncated; sequences are stored as tuples so a task cannot be edited
@@ -11,12 +12,24 @@ from typing import Annotated, Any
 
 from pydantic import BaseModel, ConfigDict, Field, Strict
 
+from pilco_cli.spec import limits
+
 Number = Annotated[float, Strict()]
 Text = Annotated[str, Strict()]
 PositiveNumber = Annotated[float, Strict(), Field(gt=0)]
 NonNegativeNumber = Annotated[float, Strict(), Field(ge=0)]
 PositiveInteger = Annotated[int, Strict(), Field(ge=1)]
 NonNegativeInteger = Annotated[int, Strict(), Field(ge=0)]
+
+# Bounded numbers (pilco_cli.spec.limits says why; the task reference shows each bound).
+Seed = Annotated[int, Strict(), Field(ge=0, le=limits.MAX_INTEGER)]
+TrialCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_TRIALS)]
+BasisCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_BASIS_FUNCTIONS)]
+GPPointCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_GP_POINTS)]
+TestRolloutCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_TEST_ROLLOUTS)]
+IterationCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_ITERATIONS)]
+RestartCount = Annotated[int, Strict(), Field(ge=0, le=limits.MAX_RESTARTS)]
+GrowthFactor = Annotated[float, Strict(), Field(ge=1.0, le=limits.MAX_GROWTH)]
 
 
 class SpecModel(BaseModel):

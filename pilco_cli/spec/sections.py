@@ -15,13 +15,18 @@ from pydantic import Field, model_serializer, model_validator
 
 from pilco_cli.layouts import StateLayout
 from pilco_cli.spec._base import (
+    BasisCount,
     FieldError,
-    NonNegativeInteger,
+    GPPointCount,
+    GrowthFactor,
+    IterationCount,
     Number,
-    PositiveInteger,
     PositiveNumber,
+    RestartCount,
     SpecModel,
+    TestRolloutCount,
     Text,
+    TrialCount,
     spec_field,
 )
 
@@ -160,7 +165,7 @@ class HorizonSpec(SpecModel):
         description="Maximum prediction horizon T_max >= T_init, a whole number of time steps.",
         unit="s",
     )
-    growth: Annotated[Number, Field(ge=1.0)] = spec_field(
+    growth: GrowthFactor = spec_field(
         1.25,
         description="Factor applied to T when the predicted cost at T is below grow_below "
         "(line 9); the grown horizon is rounded up to whole steps and capped at max.",
@@ -174,7 +179,7 @@ class RbfPolicy(SpecModel):
     """RBF network squashed through the sine (report eq. 3.10)."""
 
     kind: Literal["rbf"] = spec_field(description="Policy kind.")
-    basis_functions: PositiveInteger = spec_field(
+    basis_functions: BasisCount = spec_field(
         description="Number N of Gaussian basis functions (pseudo-training points)."
     )
     signal_std: PositiveNumber = spec_field(
@@ -216,7 +221,7 @@ PolicySpec = Annotated[RbfPolicy | LinearPolicy, Field(discriminator="kind")]
 class RandomRolloutsSpec(SpecModel):
     """Initial experience: rollouts with actions uniform in [-u_max, u_max] (Algorithm 2 line 3)."""
 
-    count: PositiveInteger = spec_field(1, description="Number J of random rollouts.")
+    count: TrialCount = spec_field(1, description="Number J of random rollouts.")
     duration: PositiveNumber = spec_field(
         description="Length of each random rollout (shorter if an abort limit is hit), a whole "
         "number of time steps.",
@@ -227,10 +232,10 @@ class RandomRolloutsSpec(SpecModel):
 class SparseSpec(SpecModel):
     """When and how the dynamics GP switches to the sparse approximation (section 3.8.1)."""
 
-    inducing_points: PositiveInteger = spec_field(
+    inducing_points: GPPointCount = spec_field(
         250, description="Number of inducing (pseudo-) inputs of the sparse GP."
     )
-    threshold: PositiveInteger = spec_field(
+    threshold: GPPointCount = spec_field(
         250,
         description="Training-set size above which the sparse GP is used (section 3.8.1: 250); "
         "at least inducing_points.",
@@ -284,21 +289,21 @@ class ModelSpec(SpecModel):
 class OptimizerSpec(SpecModel):
     """Iteration budgets of the two optimisations (not given by the report)."""
 
-    gp_iterations: PositiveInteger = spec_field(
+    gp_iterations: IterationCount = spec_field(
         300, description="Maximum iterations of each GP hyper-parameter fit."
     )
-    policy_iterations: PositiveInteger = spec_field(
+    policy_iterations: IterationCount = spec_field(
         150,
         description="Maximum L-BFGS-B iterations of each policy search (Algorithm 2 line 6); "
         "a search also stops after twice as many objective evaluations.",
     )
-    policy_restarts: NonNegativeInteger = spec_field(
+    policy_restarts: RestartCount = spec_field(
         0,
         description="Extra policy searches per iteration from fresh random parameters, run "
         "while the previous search has not predicted success at its horizon (and within "
         "restart_patience); the best result is kept.",
     )
-    restart_patience: PositiveInteger | None = spec_field(
+    restart_patience: TrialCount | None = spec_field(
         None,
         description="Stop the fresh restarts once the warm start has won this many searches "
         "in a row (null: only a predicted success stops them).",
@@ -316,7 +321,7 @@ class OptimizerSpec(SpecModel):
 class EvaluationSpec(SpecModel):
     """Test of a learned policy: independent rollouts from p(x_0) (Algorithm 3)."""
 
-    rollouts: PositiveInteger = spec_field(1000, description="Number of test rollouts.")
+    rollouts: TestRolloutCount = spec_field(1000, description="Number of test rollouts.")
     duration: PositiveNumber = spec_field(
         description="Length of each test rollout, a whole number of time steps.", unit="s"
     )

@@ -9,20 +9,28 @@ simulators.
 from __future__ import annotations
 
 import dataclasses
+import unicodedata
 from collections.abc import Mapping, Sequence
 from typing import Annotated, Any, TypeVar
 
-from pydantic import Field, model_validator
+from pydantic import AfterValidator, Field, model_validator
 
 from pilco_cli.layouts import STATE_LAYOUTS, StateLayout
 from pilco_cli.spec._base import (
     FieldError,
-    NonNegativeInteger,
     NonNegativeNumber,
-    PositiveInteger,
     PositiveNumber,
+    Seed,
     SpecModel,
+    TrialCount,
     spec_field,
+)
+from pilco_cli.spec.limits import (
+    LIMITS_DOC,
+    MAX_NAME_BYTES,
+    MAX_NAME_CHARACTERS,
+    MAX_TEST_SAMPLES,
+    MAX_TRAINING_POINTS,
 )
 from pilco_cli.spec.sections import (
     ControlSpec,
@@ -41,19 +49,44 @@ from pilco_cli.spec.units import duration_to_steps
 ParamsT = TypeVar("ParamsT")
 
 DEFAULT_MEASUREMENT_NOISE_STD = 0.01
-TASK_NAME_PATTERN = r"^[A-Za-z0-9][A-Za-z0-9_.-]*$"
+NAME_RULE = (
+    "must start with a letter or digit and hold only letters (of any script), digits, "
+    "'_', '-' and '.'"
+)
+
+
+def _check_name(name: str) -> str:
+    """``name`` if it follows :data:`NAME_RULE` and fits a file name, else ``ValueError``."""
+    if not name or not all(_name_character(c, first=i == 0) for i, c in enumerate(name)):
+        raise ValueError(NAME_RULE)
+    size = len(name.encode("utf-8"))
+    if size > MAX_NAME_BYTES:
+        raise ValueError(f"is {size} bytes in UTF-8, over the limit of {MAX_NAME_BYTES}")
+    return name
+
+
+def _name_character(character: str, first: bool) -> bool:
+    category = unicodedata.category(character)
+    if category[0] == "L" or category == "Nd":
+        return True
+    return not first and (category[0] == "M" or character in "_-.")  # M: combining accents
 
 
 class Task(SpecModel):
     """A learning task: system, control, start state, cost, horizon, policy and budgets."""
 
-    name: Annotated[str, Field(pattern=TASK_NAME_PATTERN, max_length=100)] = spec_field(
-        description="Name of the task (letters, digits, '_', '-', '.'); names its run directory."
+    name: Annotated[str, Field(max_length=MAX_NAME_CHARACTERS), AfterValidator(_check_name)] = (
+        spec_field(
+            description="Name of the task: letters (of any script), digits, '_', '-' and '.', "
+            f"starting with a letter or digit, at most {MAX_NAME_CHARACTERS} characters and "
+            f"{MAX_NAME_BYTES} bytes in UTF-8; names its run directory."
+        )
     )
-    seed: NonNegativeInteger = spec_field(
+    seed: Seed = spec_field(
         0,
         description="Seed of every random draw of a run (random rollouts, policy "
-        "initialisation, measurement noise, evaluation start states).",
+        "initialisation, measurement noise, evaluation start states); stored as a 64-bit "
+        "integer.",
     )
     system: SystemSpec = spec_field(description="The dynamic system and its parameters.")
     dt: PositiveNumber = spec_field(
@@ -74,7 +107,7 @@ class Task(SpecModel):
     random_rollouts: RandomRolloutsSpec = spec_field(
         description="Initial random experience (Algorithm 2 line 3)."
     )
-    policy_searches: PositiveInteger = spec_field(
+    policy_searches: TrialCount = spec_field(
         description="Number PS of policy searches, each followed by one rollout (Algorithm 2)."
     )
     model: ModelSpec = spec_field(description="GP dynamics model settings.")
@@ -178,17 +211,41 @@ class Task(SpecModel):
             "random_rollouts.duration": self.random_rollouts.duration,
             "evaluation.duration": self.evaluation.duration,
         }
+        steps = {}
         for field, seconds in durations.items():
             try:
-                duration_to_steps(seconds, self.dt)
+                steps[field] = duration_to_steps(seconds, self.dt)
             except ValueError as error:
                 raise FieldError(field, str(error)) from None
+        self._check_sizes(steps)
         if self.horizon.max < self.horizon.initial:
             raise FieldError(
                 "horizon.max",
                 f"{self.horizon.max:g} s is shorter than horizon.initial "
                 f"({self.horizon.initial:g} s)",
                 "make max >= initial",
+            )
+
+    def _check_sizes(self, steps: Mapping[str, int]) -> None:
+        """The training set and the evaluation within the limits of memory (limits module)."""
+        random = self.random_rollouts.count * steps["random_rollouts.duration"]
+        searched = self.policy_searches * steps["horizon.max"]
+        if random + searched > MAX_TRAINING_POINTS:
+            raise FieldError(
+                "random_rollouts.count" if random > searched else "policy_searches",
+                f"the run can collect {random + searched:,} training points ({random:,} random, "
+                f"{searched:,} from policy searches of horizon.max), over the limit of "
+                f"{MAX_TRAINING_POINTS:,}",
+                f"use fewer or shorter rollouts or searches; {LIMITS_DOC}",
+            )
+        rollouts, duration = self.evaluation.rollouts, steps["evaluation.duration"]
+        if rollouts * duration > MAX_TEST_SAMPLES:
+            raise FieldError(
+                "evaluation.rollouts",
+                f"{rollouts:,} rollouts of {duration:,} steps are {rollouts * duration:,} steps, "
+                f"over the limit of {MAX_TEST_SAMPLES:,} for one evaluation",
+                f"use at most {MAX_TEST_SAMPLES // duration:,} rollouts or a shorter "
+                f"evaluation.duration; {LIMITS_DOC}",
             )
 
     # --- What the other layers read ------------------------------------------------------
