@@ -17,8 +17,11 @@ class PilcoUserError(Exception):
         super().__init__(self.one_line())
 
     def one_line(self) -> str:
-        """The message as printed by the CLI: ``where: what; fix``."""
+        """The message as printed by the CLI: ``where: what; fix``, on one line: white space
+        (line breaks included) collapsed, other unprintable characters escaped (a key written
+        ``"\\e[2J"`` in a task file must not clear the terminal)."""
         text = f"{self.where}: {self.what}" if self.where else self.what
         if self.fix:
             text = f"{text}; {self.fix}"
-        return " ".join(text.split())
+        text = " ".join(text.split())
+        return "".join(c if c.isprintable() else ascii(c)[1:-1] for c in text)

@@ -81,6 +81,12 @@ class _TaskLoader(yaml.SafeLoader):
         except (ValueError, ArithmeticError, TypeError) as error:  # e.g. !!float x, 2001-02-30
             self._refuse(f"invalid value: {error}", node.start_mark, "correct or quote it")
 
+    def construct_document(self, node: yaml.Node) -> Any:
+        try:  # collections are filled in here, after construct_object returned them
+            return super().construct_document(node)
+        except (ValueError, ArithmeticError, TypeError) as error:
+            self._refuse(f"invalid value: {error}", node.start_mark, "correct or quote it")
+
     def construct_yaml_int(self, node: yaml.ScalarNode) -> int:
         literal = str(node.value).replace("_", "")
         if len(literal) > MAX_INTEGER_LITERAL:  # int() of a long literal is slow or refused
@@ -89,7 +95,7 @@ class _TaskLoader(yaml.SafeLoader):
 
     def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
         seen: set[Any] = set()
-        for key_node, _ in node.value:
+        for key_node, _ in node.value if isinstance(node, yaml.MappingNode) else ():
             key = self.construct_object(key_node, deep=True)
             if isinstance(key, typing.Hashable) and key in seen:
                 raise yaml.constructor.ConstructorError(
@@ -168,10 +174,8 @@ def _check_size(size: int, source: str) -> None:
 def parse_task(text: str, source: str = "<text>") -> Task:
     """Parse YAML ``text`` (named ``source`` in errors) and validate it as a task."""
     _check_size(len(text.encode("utf-8", "surrogatepass")), source)
-    loader = _TaskLoader(text)  # a SafeLoader subclass, as yaml.load(text, _TaskLoader) makes
-    loader.source = source
     try:
-        data = loader.get_single_data()
+        data = _load_yaml(text, source)
     except yaml.MarkedYAMLError as error:
         mark = error.problem_mark or error.context_mark
         where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
@@ -180,11 +184,19 @@ def parse_task(text: str, source: str = "<text>") -> Task:
         raise PilcoUserError(f"YAML syntax error: {problem}", where, fix) from None
     except yaml.YAMLError as error:
         raise PilcoUserError(f"YAML syntax error: {error}", source) from None
-    finally:
-        loader.dispose()
     if data is None:
         raise PilcoUserError("the task file is empty", source, "see docs/task-reference.md")
     return task_from_data(data, source)
+
+
+def _load_yaml(text: str, source: str) -> Any:
+    """``yaml.load(text, _TaskLoader)`` with ``source`` named in the loader's own errors."""
+    loader = _TaskLoader(text)  # checks the characters first: a NUL is a ReaderError
+    loader.source = source
+    try:
+        return loader.get_single_data()
+    finally:
+        loader.dispose()
 
 
 def task_from_data(data: Any, source: str = "<data>") -> Task:
