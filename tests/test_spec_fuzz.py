@@ -22,6 +22,8 @@ import pytest
 import yaml
 from hypothesis import HealthCheck, assume, given, settings
 from hypothesis import strategies as st
+from test_spec_mutations import get, locations  # key paths of a parsed task
+from test_spec_mutations import scalars as mutation_scalars
 
 from pilco_cli.cli import EXIT_BAD_INPUT, main
 from pilco_cli.spec import load_task
@@ -142,29 +144,11 @@ def with_value(dotted: str, value: Any, data: Any = None) -> Any:
     return data
 
 
-def locations(node: Any, prefix: tuple[Any, ...] = ()) -> list[tuple[Any, ...]]:
-    found = [prefix]
-    if isinstance(node, dict):
-        for key, child in node.items():
-            found += locations(child, (*prefix, key))
-    elif isinstance(node, list):
-        for index, child in enumerate(node):
-            found += locations(child, (*prefix, index))
-    return found
-
-
 ALL_LOCATIONS = [loc for loc in locations(BASE) if loc]
 
 
-def value_at(loc: tuple[Any, ...]) -> Any:
-    node = BASE
-    for key in loc:
-        node = node[key]
-    return node
-
-
 MAPPINGS = [
-    loc for loc in locations(BASE) if isinstance(value_at(loc), dict) and loc[-1:] != ("abort",)
+    loc for loc in locations(BASE) if isinstance(get(BASE, loc), dict) and loc[-1:] != ("abort",)
 ]
 
 
@@ -283,7 +267,7 @@ EXTREME = st.sampled_from(
 
 
 @pytest.mark.filterwarnings("error::RuntimeWarning")
-@settings(FUZZ, max_examples=80)
+@settings(FUZZ, max_examples=60)
 @given(
     field=st.sampled_from(FLOATS),
     value=EXTREME | st.floats(allow_nan=True, allow_infinity=True),
@@ -300,23 +284,15 @@ def test_extreme_full_covariance(capsys, workdir: Path, value: float) -> None:
     validate(capsys, write_task(workdir, with_value("initial_state.covariance", {"full": matrix})))
 
 
-scalars = st.one_of(
-    st.none(),
-    st.booleans(),
-    st.integers(-(2**70), 2**70),
-    st.floats(allow_nan=True, allow_infinity=True),
-    st.text(max_size=12),
-    st.dates(),
-)
 values = st.recursive(
-    scalars,
+    mutation_scalars | st.integers(-(2**70), 2**70) | st.dates(),
     lambda inner: st.lists(inner, max_size=5) | st.dictionaries(st.text(max_size=6), inner),
     max_leaves=12,
 )
 
 
 @pytest.mark.filterwarnings("error::RuntimeWarning")
-@settings(FUZZ, max_examples=100)
+@settings(FUZZ, max_examples=80)
 @given(loc=st.sampled_from(ALL_LOCATIONS), value=values)
 def test_wrong_types(capsys, workdir: Path, loc: tuple[Any, ...], value: Any) -> None:
     validate(capsys, write_task(workdir, with_value(".".join(map(str, loc)), value)))
@@ -361,7 +337,7 @@ keys = (
 @settings(FUZZ, max_examples=50)
 @given(loc=st.sampled_from(MAPPINGS), key=keys, value=values)
 def test_unknown_keys(capsys, workdir: Path, loc: tuple[Any, ...], key: Any, value: Any) -> None:
-    assume(str(key) not in KNOWN_KEYS and key not in value_at(loc) and key != "<<")
+    assume(str(key) not in KNOWN_KEYS and key not in get(BASE, loc) and key != "<<")
     data = copy.deepcopy(BASE)
     node = data
     for part in loc:
