@@ -25,8 +25,15 @@ from pilco_cli.spec import (
     parse_task,
     task_from_data,
 )
-from pilco_cli.spec.limits import MAX_STEPS
-from pilco_cli.spec.reference import BEGIN_MARKER, END_MARKER, reference_markdown, task_rows
+from pilco_cli.spec.limits import MAX_STEPS, limits_markdown
+from pilco_cli.spec.reference import (
+    BEGIN_MARKER,
+    END_MARKER,
+    LIMITS_BEGIN_MARKER,
+    LIMITS_END_MARKER,
+    reference_markdown,
+    task_rows,
+)
 
 ROOT = Path(__file__).resolve().parent.parent
 TASK_FILES = sorted((ROOT / "tasks").glob("*.yaml"))
@@ -318,6 +325,23 @@ def test_any_multiple_of_dt_converts_back(steps: int, dt: float) -> None:
         duration_to_steps(seconds + 0.5 * dt, dt)
 
 
+@pytest.mark.parametrize(
+    ("duration", "dt", "message"),
+    [
+        (1e-12, 0.1, r"1e-12 s is less than one time step of 0.1 s; use at least 0.1 s \(1 step\)"),
+        (2.5, 1e100, "less than one time step of 1e[+]100 s"),
+        (0.07, 0.1, r"0.7 time steps of 0.1 s, not a whole number; use 0.1 s \(1 step\)$"),
+        (1000.1, 0.1, "more than the limit of 10,000 time steps of 0.1 s; use dt >= 0.10001 s"),
+        (2.5, 1e-320, "more than the limit of 10,000 time steps"),
+        (1e308, 1e-300, "more than the limit of 10,000 time steps"),
+    ],
+)
+def test_durations_outside_1_to_max_steps(duration: float, dt: float, message: str) -> None:
+    with pytest.raises(ValueError, match=message):
+        duration_to_steps(duration, dt)
+    assert duration_to_steps(MAX_STEPS * 0.1, 0.1) == MAX_STEPS
+
+
 # --- Covariance ------------------------------------------------------------------------------
 
 
@@ -544,6 +568,14 @@ def test_reference_document_matches_the_models(document: str) -> None:
     for path in TASK_FILES:  # every key the shipped tasks use is documented
         for key, _, _ in task_rows(load_task(path)):
             assert f"`{key}`" in text, key
+
+
+def test_limits_section_matches_the_limits() -> None:
+    text = (ROOT / "docs" / "task-reference.md").read_text()
+    generated = text.split(LIMITS_BEGIN_MARKER, 1)[1].split(LIMITS_END_MARKER, 1)[0]
+    assert generated.strip() == limits_markdown().strip(), (
+        "run: python -m pilco_cli.spec.reference docs/task-reference.md"
+    )
 
 
 def test_task_rows_show_steps_of_durations() -> None:

@@ -38,7 +38,7 @@ def duration_to_steps(duration: float, dt: float) -> int:
         )
     if abs(ratio - steps) > STEP_TOLERANCE:
         below, above = math.floor(ratio), math.ceil(ratio)
-        counts = [count for count in (below, above) if 1 <= count <= MAX_STEPS]
+        counts = [count for count in (below, above) if count >= 1]  # above <= MAX_STEPS
         nearest = [f"{count * dt:.10g} s ({count} step{'s' * (count > 1)})" for count in counts]
         raise ValueError(
             f"{duration:g} s is {ratio:.4g} time steps of {dt:g} s, not a whole number; "
