@@ -276,8 +276,11 @@ def test_initial_rbf_centres_follow_the_tasks_centre_variance(centre_variance) -
     from pilco_cli.spec import load_task, task_from_data
 
     data = load_task(ROOT / "tasks" / "cartdouble.yaml").model_dump(mode="json")
-    data["policy"].update(basis_functions=20_000, centre_variance=centre_variance)
-    context = build_context(task_from_data(data))
+    data["policy"].update(centre_variance=centre_variance)
+    task = task_from_data(data)
+    # 20,000 centres as a statistical sample: past the task-file limit, so set without validation.
+    many = task.policy.model_copy(update={"basis_functions": 20_000})
+    context = build_context(task.model_copy(update={"policy": many}))
     # Policy input order: x, dx, dtheta2, dtheta3, sin theta2, sin theta3, cos theta2, cos theta3.
     centres = np.asarray(context.initial_policy().centres)
     np.testing.assert_allclose(centres.mean(axis=0), [0, 0, 0, 0, 0, 0, -1, -1], atol=0.01)
