@@ -125,7 +125,7 @@ def train(
             record.policy,
             record.summary.next_horizon,
             model.hyperparameters,
-            getattr(model, "inducing_inputs", None),
+            model.inducing_inputs,
         )
         summaries.append(record.summary)
         _apply_policy(context, run, warm.policy, search, warm.horizon, on_event)
@@ -206,7 +206,7 @@ def _one_search(
     summary = SearchSummary(
         search=search,
         n=len(inputs),
-        sparse=isinstance(model, gp.SparseGPModel),
+        sparse=model.is_sparse,
         horizon=warm.horizon,
         next_horizon=_next_horizon(context, warm.horizon, float(prediction.cost_mean[-1])),
         objective=result.objective,
