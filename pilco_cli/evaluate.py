@@ -29,9 +29,10 @@ Searches and rollouts are numbered as their groups in ``run.h5``: from 0 (``sear
 search 0, the first policy search). ``--json`` prints :data:`JSON_KEYS`, floats rounded to
 :data:`JSON_DIGITS` significant digits; the stored summary keeps every digit.
 
-An evaluation simulates all its test rollouts at once, so their number is bounded: at most
-:data:`MAX_TEST_ROLLOUTS`, and rollouts x steps at most :data:`MAX_TEST_SAMPLES` (about 2 GB of
-states, actions and costs for the unicycle), the limits of ``evaluation.rollouts`` in a task file.
+An evaluation simulates all its test rollouts at once, so their number is bounded as
+``evaluation.rollouts`` in a task file is (:mod:`pilco_cli.spec.limits`): at most
+``MAX_TEST_ROLLOUTS``, and rollouts x steps at most ``MAX_TEST_SAMPLES`` (about 2 GB of states,
+actions and costs for the unicycle). ``--rollouts`` is held to the same bounds.
 """
 
 from __future__ import annotations
@@ -44,11 +45,10 @@ from pilco_cli.context import LearningContext, Stream, run_context, stream_rng
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.interaction import incurred_distance_and_cost, interact, policy_controller
 from pilco_cli.record import EvaluationRecord
+from pilco_cli.spec.limits import LIMITS_DOC, MAX_TEST_ROLLOUTS, MAX_TEST_SAMPLES
 from pilco_cli.store import RunDirectory
 
 NEGLIGIBLE_ERROR_BAR = 0.05
-MAX_TEST_ROLLOUTS = 10_000
-MAX_TEST_SAMPLES = 10_000_000
 JSON_DIGITS = 6
 JSON_KEYS = (
     "search",
@@ -92,14 +92,14 @@ def rollout_count(requested: int | None, default: int, steps: int) -> int:
         raise PilcoUserError(
             f"{count} is outside 1..{MAX_TEST_ROLLOUTS:,} (the limit of an evaluation)",
             where=name,
-            fix=f"pass 1..{most:,}",
+            fix=f"pass 1..{most:,}; {LIMITS_DOC}",
         )
     if count * steps > MAX_TEST_SAMPLES:
         raise PilcoUserError(
             f"{count:,} rollouts of {steps:,} steps are more than {MAX_TEST_SAMPLES:,} steps, the "
             "most an evaluation simulates at once",
             where=name,
-            fix=f"pass 1..{most:,} for this task's evaluation duration",
+            fix=f"pass 1..{most:,} for this task's evaluation duration; {LIMITS_DOC}",
         )
     return count
 

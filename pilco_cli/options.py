@@ -1,15 +1,20 @@
 """The options of the ``pilco`` commands, and the bounds on their values.
 
-Every integer option is bounded, so that no value reaches the library that it cannot store or
-hold in memory; a value outside its bounds is a :class:`~pilco_cli.errors.PilcoUserError` (one
-line: the option, the value and its range, what to pass instead), raised by the option's callback
-before the command starts. The bounds are those of the same settings in a task file:
+Every integer option is bounded as the same setting of a task file is, by the limits of
+:mod:`pilco_cli.spec.limits` ("Limits" in docs/task-reference.md), so that no value reaches the
+library that it cannot store or hold in memory. A value outside its bounds is a
+:class:`~pilco_cli.errors.PilcoUserError` (one line: the option, the value, why it is bounded,
+what to pass instead), raised by the option's callback before the command starts:
 
-- seeds: 0..2**63-1 (a seed is stored as a 64-bit integer in ``run.h5``);
-- ``simulate --rollouts``: 1..1000 (``random_rollouts.count``);
-- ``evaluate --rollouts``: 1..10,000 and at most 10,000,000 simulated steps in all, checked by
-  :func:`pilco_cli.evaluate.rollout_count` (which knows the evaluation's steps);
+- seeds: 0..MAX_INTEGER = 2**63-1 (a seed is stored as a 64-bit integer in ``run.h5``);
+- ``simulate --rollouts``: 1..MAX_TRIALS (as ``random_rollouts.count``);
+- ``evaluate --rollouts``: checked by :func:`pilco_cli.evaluate.rollout_count`, which knows the
+  evaluation's steps (1..MAX_TEST_ROLLOUTS and at most MAX_TEST_SAMPLES steps in all);
 - ``evaluate --search``: an existing search, checked by :mod:`pilco_cli.evaluate`.
+
+The limits are read when an option is given, not when this module is imported: importing
+``pilco_cli.spec`` loads pydantic, and ``pilco --help`` stays instant without it. The help texts
+state the bounds in words (a test holds them to the limits).
 
 Searches are numbered from 0, as their groups ``searches/NNN`` in ``run.h5``.
 """
@@ -23,26 +28,26 @@ import typer
 
 from pilco_cli.errors import PilcoUserError
 
-MAX_SEED = 2**63 - 1  # seeds are stored as 64-bit integers in run.h5, as in task files
-MAX_RANDOM_ROLLOUTS = 1_000  # as random_rollouts.count in a task file
 
-
-def bounded(low: int, high: int, high_text: str, why: str):
-    """A typer callback refusing an integer option outside ``low..high`` with one line."""
+def bounded(low: int, limit: str, why: str):
+    """A typer callback refusing an integer option outside ``low..spec.limits.<limit>``."""
 
     def check(ctx: typer.Context, param: typer.CallbackParam, value: int | None) -> int | None:
+        from pilco_cli.spec import limits
+
+        high = getattr(limits, limit)
         if value is not None and not low <= value <= high:
             raise PilcoUserError(
-                f"{value} is outside {low}..{high_text} ({why})",
+                f"{value} is outside {low}..{high} ({why})",
                 where=param.opts[0],
-                fix=f"pass {low}..{high}",
+                fix=f"pass {low}..{high}; {limits.LIMITS_DOC}",
             )
         return value
 
     return check
 
 
-_seed = bounded(0, MAX_SEED, "2**63-1", "a seed is stored as a 64-bit integer")
+_seed = bounded(0, "MAX_INTEGER", "a seed is stored as a 64-bit integer")
 
 RunDir = Annotated[
     Path | None,
@@ -59,7 +64,7 @@ RandomRollouts = Annotated[
     typer.Option(
         "--rollouts",
         metavar="K",
-        callback=bounded(1, MAX_RANDOM_ROLLOUTS, "1000", "the limit of random_rollouts.count"),
+        callback=bounded(1, "MAX_TRIALS", "the limit of random_rollouts.count"),
         help="Number of random rollouts, 1..1000 (default: the task's J).",
     ),
 ]

@@ -18,7 +18,8 @@ from test_learn import _cheap_task
 
 from pilco_cli.cli import EXIT_BAD_INPUT, main
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.evaluate import JSON_DIGITS, JSON_KEYS, MAX_TEST_ROLLOUTS, rollout_count
+from pilco_cli.evaluate import JSON_DIGITS, JSON_KEYS, rollout_count
+from pilco_cli.spec import limits
 
 SEED_LIMIT = 2**63  # seeds are 0..2**63-1
 
@@ -57,7 +58,7 @@ def one_line_error(code: int, err: str) -> str:
 @pytest.mark.parametrize(
     ("args", "message"),
     [
-        (["evaluate", "RUN", "--seed", "-1"], "--seed: -1 is outside 0..2**63-1"),
+        (["evaluate", "RUN", "--seed", "-1"], "--seed: -1 is outside 0..9223372036854775807"),
         (["evaluate", "RUN", "--seed", str(SEED_LIMIT)], "pass 0..9223372036854775807"),
         (
             ["evaluate", "RUN", "--rollouts", "99999999999999999999"],
@@ -70,7 +71,7 @@ def one_line_error(code: int, err: str) -> str:
         (["simulate", "TASK", "--rollouts", str(10**30)], "--rollouts: 1" + "0" * 30),
         (["simulate", "TASK", "--rollouts", "1001"], "outside 1..1000"),
         (["simulate", "TASK", "--seed", str(SEED_LIMIT)], "--seed: 9223372036854775808"),
-        (["train", "TASK", "--seed", "-5"], "--seed: -5 is outside 0..2**63-1"),
+        (["train", "TASK", "--seed", "-5"], "see 'Limits' in docs/task-reference.md"),
         (["report", "RUN", "--out", "RUN/run.h5"], "run.h5: is not a directory; pass --out"),
         (["report", "RUN", "--out", "/proc/nope"], "/proc/nope: cannot create the report"),
         (["report", "RUN", "--out", "RUN/run.h5/sub"], "cannot create the report directory"),
@@ -115,11 +116,25 @@ def test_evaluate_json_names_the_search_and_rounds(capsys, trained) -> None:
 
 def test_test_rollouts_are_bounded_by_count_and_by_steps() -> None:
     assert rollout_count(None, 1000, 600) == 1000
-    assert rollout_count(MAX_TEST_ROLLOUTS, 1000, 1000) == MAX_TEST_ROLLOUTS
+    assert rollout_count(limits.MAX_TEST_ROLLOUTS, 1000, 1000) == limits.MAX_TEST_ROLLOUTS
     with pytest.raises(PilcoUserError, match=r"9,000 rollouts of 1,200 steps .* pass 1\.\.8,333"):
         rollout_count(9000, 1000, 1200)
     with pytest.raises(PilcoUserError, match=r"^evaluation.rollouts: 0 is outside"):
         rollout_count(None, 0, 10)
+
+
+def test_the_help_states_the_limits(capsys) -> None:
+    """The bounds written in the options' help are those of spec.limits."""
+    assert limits.MAX_INTEGER == 2**63 - 1 and limits.MAX_TRIALS == 1000
+    assert (limits.MAX_TEST_ROLLOUTS, limits.MAX_TEST_SAMPLES) == (10_000, 10_000_000)
+    texts = {}
+    for command in ("simulate", "train", "evaluate"):
+        assert main([command, "--help"]) == 0
+        texts[command] = " ".join(capsys.readouterr().out.split())
+    assert all("0..2**63-1" in text for text in texts.values())
+    assert "random rollouts, 1..1000" in texts["simulate"]
+    assert "1..10000, and R times the steps" in texts["evaluate"]
+    assert "at most 10,000,000" in texts["evaluate"]
 
 
 INTEGERS = st.one_of(
