@@ -93,7 +93,7 @@ def train_and_evaluate(
         def progress(kind: str, data: dict) -> None:
             if kind == "search_done":
                 print(
-                    f"  seed {seed} search {data['search'] + 1}: n={data['n']} T={data['horizon']}"
+                    f"  seed {seed} search {data['search']}: n={data['n']} T={data['horizon']}"
                     f" A_T={data['final_cost_mean']:.3f}±{data['final_cost_std']:.3f} "
                     f"GP {data['gp_fit_seconds']:.0f}s policy {data['policy_search_seconds']:.0f}s"
                     f" ({time.perf_counter() - began:.0f}s)",
@@ -261,7 +261,7 @@ def amend_to_task(run_path: Path, task) -> str | None:
             ran, winner = int(summary.restarts), int(summary.winner)
             if wanted != ran and not (wanted == 0 and winner == 0):
                 raise SystemExit(
-                    f"{run_path.name}: search {index + 1} ran {ran} restarts and kept start "
+                    f"{run_path.name}: search {index} ran {ran} restarts and kept start "
                     f"{winner}; the new task would have run {wanted}, so it cannot be amended"
                 )
         before, after = settings(stored_task), settings(task)
