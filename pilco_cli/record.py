@@ -246,27 +246,25 @@ class OptimizerTrace(NamedTuple):
 class StoredModel(NamedTuple):
     """``/searches/NNN/model``: the dynamics model as stored (``inputs``, ``targets``, the
     log-hyperparameters, ``jitter``, fit information, ``inducing_inputs`` if sparse, and
-    ``cold_refits``), rebuilt exactly from it on demand. The conversions are those of
-    :mod:`pilco_cli.learn.serialize`, called from here only."""
+    ``cold_refits``), rebuilt exactly from it on demand (``model.to_group()`` and
+    :func:`pilco_cli.gp.model_from_group`, called from here only)."""
 
     group: dict[str, Any]
 
     @classmethod
     def of(cls, model: Any, cold_refits: np.ndarray) -> StoredModel:
-        from pilco_cli.learn.serialize import model_group
-
-        return cls({**model_group(model), "cold_refits": cold_refits})
+        return cls({**model.to_group(), "cold_refits": cold_refits})
 
     def build(self) -> Any:
         """The dynamics model (full or sparse GP) rebuilt from its data and hyperparameters."""
-        from pilco_cli.learn.serialize import dynamics_from_group
+        from pilco_cli.gp import model_from_group
 
-        return dynamics_from_group(self.group)
+        return model_from_group(self.group)
 
     @property
     def hyperparameters(self) -> Any:
         """The stored log-hyperparameters (a warm start for the next fit)."""
-        from pilco_cli.learn.serialize import hyperparameters_from_group
+        from pilco_cli.gp import hyperparameters_from_group
 
         return hyperparameters_from_group(self.group)
 
@@ -291,19 +289,19 @@ class SearchRecord(NamedTuple):
         return int(self.summary.search)
 
     def tree(self) -> dict[str, Any]:
-        from pilco_cli.learn.serialize import policy_group
+        from pilco_cli.policies import policy_to_group
 
         return {
             "summary": self.summary._asdict(),
             "model": self.model.group,
-            "policy": policy_group(self.policy),
+            "policy": policy_to_group(self.policy),
             "prediction": self.prediction._asdict(),
             "optimizer": self.optimizer._asdict(),
         }
 
     @classmethod
     def from_tree(cls, tree: dict) -> SearchRecord:
-        from pilco_cli.learn.serialize import policy_from_group
+        from pilco_cli.policies import policy_from_group
 
         return cls(
             summary=SearchSummary.from_tree(tree["summary"]),

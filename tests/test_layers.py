@@ -20,8 +20,14 @@ PACKAGE = ROOT / "pilco_cli"
 # (``pilco_cli.record``, or ``pilco_cli.learn.__init__`` for a package's own file) or a package
 # (``pilco_cli.gp``: every module in it that no more specific entry names).
 LAYERS: tuple[tuple[str, ...], ...] = (
-    # the foundations: the version, user errors, JAX's configuration, the state layouts
-    ("pilco_cli.__init__", "pilco_cli.errors", "pilco_cli._jax", "pilco_cli.layouts"),
+    # the foundations: the version, user errors, JAX's configuration, the catalog of systems
+    (
+        "pilco_cli.__init__",
+        "pilco_cli.errors",
+        "pilco_cli._jax",
+        "pilco_cli.optimize",
+        "pilco_cli.catalog",
+    ),
     ("pilco_cli.spec",),  # task files
     ("pilco_cli.systems",),  # the simulators
     ("pilco_cli.gp",),  # the dynamics models
@@ -35,7 +41,6 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "pilco_cli.learn.__init__",
     ),
     ("pilco_cli.propagate",),  # long-term prediction and the objective
-    ("pilco_cli.learn.serialize",),  # stored forms of models and policies
     # nested dicts as HDF5 groups, the checksums of groups, assembling a new run directory
     ("pilco_cli.integrity", "pilco_cli.staging", "pilco_cli.h5tree"),
     # durable files; the layout of run.h5; checking a run
@@ -47,7 +52,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pilco_cli.evaluate",),  # Algorithm 3
     ("pilco_cli.report",),  # figures and the summary
     ("pilco_cli.progress",),  # live display and tables
-    ("pilco_cli.cli",),  # the command line
+    ("pilco_cli.cli", "pilco_cli.options"),  # the command line and its options
 )
 
 

@@ -191,7 +191,7 @@ def test_an_interrupt_lost_in_a_finaliser_still_stops_training(
     assert events_after_interrupt == ["rollout 0"]
     assert unraisable == []
     assert sys.unraisablehook == unraisable.append
-    assert "interrupted" in capsys.readouterr().out
+    assert "interrupted" in capsys.readouterr().err
 
 
 @pytest.mark.slow
@@ -199,6 +199,7 @@ def test_evaluate_and_report_run_on_a_trained_run(trained: Path, capsys) -> None
     assert main(["evaluate", str(trained), "--json", "--rollouts", "25", "--seed", "3"]) == 0
     result = json.loads(capsys.readouterr().out)
     assert set(result) == {
+        "search",
         "rollouts",
         "interaction_time_s",
         "learned_after_s",
@@ -208,8 +209,8 @@ def test_evaluate_and_report_run_on_a_trained_run(trained: Path, capsys) -> None
         "V_predicted",
         "V_empirical",
     }
-    assert result["rollouts"] == 25
-    # The tested policy (search 2) learned from the random rollout and search 1's trial.
+    assert result["rollouts"] == 25 and result["search"] == 1
+    # The tested policy (search 1, the last) learned from the random rollout and search 0's trial.
     assert result["interaction_time_s"] == pytest.approx(1.0 + 0.8)
     assert 0.0 <= result["success_rate"] <= 1.0 and 0.0 <= result["failure_rate"] <= 1.0
     with RunDirectory.open(trained) as run:
@@ -280,8 +281,11 @@ def test_initial_rbf_centres_follow_the_tasks_centre_variance(centre_variance) -
     from pilco_cli.spec import load_task, task_from_data
 
     data = load_task(ROOT / "tasks" / "cartdouble.yaml").model_dump(mode="json")
-    data["policy"].update(basis_functions=20_000, centre_variance=centre_variance)
-    context = build_context(task_from_data(data))
+    data["policy"].update(centre_variance=centre_variance)
+    task = task_from_data(data)
+    # 20,000 centres as a statistical sample: past the task-file limit, so set without validation.
+    many = task.policy.model_copy(update={"basis_functions": 20_000})
+    context = build_context(task.model_copy(update={"policy": many}))
     # Policy input order: x, dx, dtheta2, dtheta3, sin theta2, sin theta3, cos theta2, cos theta3.
     centres = np.asarray(context.initial_policy().centres)
     np.testing.assert_allclose(centres.mean(axis=0), [0, 0, 0, 0, 0, 0, -1, -1], atol=0.01)
