@@ -61,7 +61,7 @@ def train_and_evaluate(
     from pilco_cli.evaluate import evaluate_run
     from pilco_cli.learn.loop import train
     from pilco_cli.report import write_report
-    from pilco_cli.spec import dump_task, load_task
+    from pilco_cli.spec import dump_task, load_task, updated_task
     from pilco_cli.store import RunDirectory
 
     task = load_task(task_path)
@@ -76,11 +76,11 @@ def train_and_evaluate(
         with RunDirectory.open(run_path) as previous:
             resumed = not previous.has_evaluation()
     if resumed:
-        amend_to_task(run_path, task.updated({"seed": seed}))
+        amend_to_task(run_path, updated_task(task, {"seed": seed}))
         run = RunDirectory.open(run_path, write=True)
     else:
         shutil.rmtree(run_path, ignore_errors=True)
-        task = task.updated({"seed": seed})
+        task = updated_task(task, {"seed": seed})
         run = RunDirectory.create(
             run_path, runs_root=SCRATCH, task_name=task.name, task_yaml=dump_task(task), seed=seed
         )
@@ -167,7 +167,7 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
     import h5py
 
     from pilco_cli.durable import LOCK_FILE, RUN_FILE, TASK_FILE
-    from pilco_cli.spec import dump_task, load_task
+    from pilco_cli.spec import dump_task, load_task, updated_task
     from pilco_cli.store import RunDirectory
 
     if (run_path / RUN_FILE).exists():
@@ -187,8 +187,8 @@ def continue_run(run_path: Path, task, source_task_path: Path, seed: int) -> str
     # The copy takes the source's amendable settings; `amend_to_task` then changes them, checked
     # against the stored searches and recorded in the run.
     source_settings = settings(source_task)
-    renamed = task.updated(
-        {"seed": seed, **{path: source_settings[path] for path in differing & AMENDABLE}}
+    renamed = updated_task(
+        task, {"seed": seed, **{path: source_settings[path] for path in differing & AMENDABLE}}
     )
     staging = SCRATCH / f".{run_path.name}.continuing"
     shutil.rmtree(staging, ignore_errors=True)

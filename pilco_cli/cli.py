@@ -121,12 +121,12 @@ EXIT_INTERRUPTED = 130
 
 
 def _create_run(task: Task, run_dir: Path | None, seed: int | None):
-    from pilco_cli.spec import dump_task
+    from pilco_cli.spec import dump_task, updated_task
     from pilco_cli.store import RunDirectory
 
     run_seed = task.seed if seed is None else seed
     if seed is not None:
-        task = task.updated({"seed": seed})
+        task = updated_task(task, {"seed": seed})
     return RunDirectory.create(
         run_dir,
         runs_root=RUNS_ROOT,

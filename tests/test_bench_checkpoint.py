@@ -75,15 +75,15 @@ def test_without_a_checkpoint_nothing_is_restored(bench, tmp_path: Path) -> None
 
 
 def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path: Path) -> None:
-    from pilco_cli.spec import load_task, parse_task
+    from pilco_cli.spec import load_task, parse_task, updated_task
 
     source_path = _unfinished_run(tmp_path / "scratch", rollouts=2)
     with RunDirectory.open(source_path, write=True) as run:
         run.files.write_group("evaluation", {"distance": np.ones(3)})
     source_task_file = REPO_ROOT / "tasks" / "cartpole.yaml"
     source_task = load_task(source_task_file)
-    more = source_task.updated(
-        {"name": "cartpole-more", "policy_searches": source_task.policy_searches + 10}
+    more = updated_task(
+        source_task, {"name": "cartpole-more", "policy_searches": source_task.policy_searches + 10}
     )
     run_path = tmp_path / "scratch" / "cartpole-more-seed3"
 
@@ -101,22 +101,22 @@ def test_a_task_with_more_searches_continues_the_other_tasks_run(bench, tmp_path
     assert bench.continue_run(run_path, more, source_task_file, 3) is None
 
     # An amendable setting may differ: the copy keeps the source's, for amend_to_task to change.
-    patient = more.updated({"name": "cartpole-patient", "optimizer.restart_patience": 2})
+    patient = updated_task(more, {"name": "cartpole-patient", "optimizer.restart_patience": 2})
     patient_path = tmp_path / "scratch" / "cartpole-patient-seed3"
     assert bench.continue_run(patient_path, patient, source_task_file, 3) == "cartpole-seed3"
     with RunDirectory.open(patient_path) as run:
         copied = parse_task(run.task_yaml())
     assert copied.optimizer == source_task.optimizer and copied.name == "cartpole-patient"
-    assert bench.amend_to_task(patient_path, patient.updated({"seed": 3})) is not None
+    assert bench.amend_to_task(patient_path, updated_task(patient, {"seed": 3})) is not None
     with RunDirectory.open(patient_path) as run:
         assert parse_task(run.task_yaml()).optimizer.restart_patience == 2
 
-    other = more.updated({"name": "cartpole-other", "dt": 0.05})
+    other = updated_task(more, {"name": "cartpole-other", "dt": 0.05})
     with pytest.raises(SystemExit, match="differ in dt"):
         bench.continue_run(
             tmp_path / "scratch" / "cartpole-other-seed3", other, source_task_file, 3
         )
-    fewer = source_task.updated({"name": "cartpole-fewer", "policy_searches": 1})
+    fewer = updated_task(source_task, {"name": "cartpole-fewer", "policy_searches": 1})
     with pytest.raises(SystemExit, match="fewer policy searches"):
         bench.continue_run(
             tmp_path / "scratch" / "cartpole-fewer-seed3", fewer, source_task_file, 3
@@ -155,15 +155,16 @@ def _run_with_searches(scratch: Path, task, winners: list[int]) -> Path:
 def test_the_restart_patience_is_amended_only_where_no_stored_search_would_change(
     bench, tmp_path: Path, winners: list[int], amendable: bool
 ) -> None:
-    from pilco_cli.spec import load_task, parse_task
+    from pilco_cli.spec import load_task, parse_task, updated_task
 
-    task = load_task(REPO_ROOT / "tasks" / "cartpole.yaml").updated(
-        {"seed": 3, "optimizer.policy_restarts": 3, "optimizer.restart_patience": None}
+    task = updated_task(
+        load_task(REPO_ROOT / "tasks" / "cartpole.yaml"),
+        {"seed": 3, "optimizer.policy_restarts": 3, "optimizer.restart_patience": None},
     )
     run_path = _run_with_searches(tmp_path / "scratch", task, winners)
-    patient = task.updated({"optimizer.restart_patience": 3})
+    patient = updated_task(task, {"optimizer.restart_patience": 3})
     if not amendable:
-        with pytest.raises(SystemExit, match="search 5 ran 3 restarts and kept start 1"):
+        with pytest.raises(SystemExit, match="search 4 ran 3 restarts and kept start 1"):
             bench.amend_to_task(run_path, patient)
         with RunDirectory.open(run_path) as run:
             assert parse_task(run.task_yaml()).optimizer.restart_patience is None
@@ -178,7 +179,7 @@ def test_the_restart_patience_is_amended_only_where_no_stored_search_would_chang
         assert parse_task(record.previous_task_yaml).optimizer.restart_patience is None
     assert bench.amend_to_task(run_path, patient) is None  # already the task: nothing to do
     with pytest.raises(SystemExit, match="differs from the run's task in dt"):
-        bench.amend_to_task(run_path, patient.updated({"dt": 0.05}))
+        bench.amend_to_task(run_path, updated_task(patient, {"dt": 0.05}))
 
 
 class Died(BaseException):

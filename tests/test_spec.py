@@ -24,6 +24,7 @@ from pilco_cli.spec import (
     load_task,
     parse_task,
     task_from_data,
+    updated_task,
 )
 from pilco_cli.spec.limits import MAX_STEPS, limits_markdown
 from pilco_cli.spec.reference import (
@@ -241,11 +242,11 @@ def test_default_targets_are_upright() -> None:
 
 def test_updated_revalidates() -> None:
     task = load_task(ROOT / "tasks" / "cartpole.yaml")
-    smaller = task.updated({"policy.basis_functions": 10, "cost.target.0": 0.5})
+    smaller = updated_task(task, {"policy.basis_functions": 10, "cost.target.0": 0.5})
     assert smaller.policy.basis_functions == 10 and smaller.cost.target[0] == 0.5
     assert task.policy.basis_functions == 100  # the original is untouched (frozen)
     with pytest.raises(PilcoUserError, match=r"^<updated task>: cost\.width: "):
-        task.updated({"cost.width": 0.0})
+        updated_task(task, {"cost.width": 0.0})
     with pytest.raises(Exception, match="frozen"):
         task.dt = 0.2  # type: ignore[misc]
 

@@ -6,7 +6,7 @@
 to time steps only by :mod:`pilco_cli.spec.units` (``Task.steps``).
 """
 
-from pilco_cli.spec.loading import dump_task, load_task, parse_task, task_from_data
+from pilco_cli.spec.loading import dump_task, load_task, parse_task, task_from_data, updated_task
 from pilco_cli.spec.sections import (
     ControlSpec,
     CovarianceSpec,
@@ -55,4 +55,5 @@ __all__ = [
     "load_task",
     "parse_task",
     "task_from_data",
+    "updated_task",
 ]

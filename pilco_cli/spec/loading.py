@@ -13,7 +13,7 @@ import os
 import re
 import stat
 import typing
-from collections.abc import Mapping
+from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
 
@@ -208,6 +208,29 @@ def task_from_data(data: Any, source: str = "<data>") -> Task:
         raise _user_error(error, source) from None
     except RecursionError:
         raise PilcoUserError("the task nests too deeply (a recursive alias?)", source) from None
+
+
+def updated_task(task: Task, changes: Mapping[str, Any], source: str = "<updated task>") -> Task:
+    """A validated copy of ``task`` with ``changes`` applied, keyed by dotted paths
+    (``"cost.width"``, ``"cost.target.0"``).
+
+    Raises :class:`pilco_cli.errors.PilcoUserError` naming ``source`` for an invalid result.
+    """
+    data = task.model_dump(mode="json")
+    for path, value in changes.items():
+        _set_dotted(data, path.split("."), value)
+    return task_from_data(data, source)
+
+
+def _set_dotted(data: Any, keys: Sequence[str], value: Any) -> None:
+    node = data
+    for key in keys[:-1]:
+        node = node[int(key)] if isinstance(node, list) else node.setdefault(key, {})
+    last = keys[-1]
+    if isinstance(node, list):
+        node[int(last)] = value
+    else:
+        node[last] = value
 
 
 def _check_structure(data: Any, source: str) -> None:

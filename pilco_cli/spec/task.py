@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import dataclasses
 import unicodedata
-from collections.abc import Mapping, Sequence
+from collections.abc import Mapping
 from typing import Annotated, Any, TypeVar
 
 from pydantic import AfterValidator, Field, model_validator
@@ -283,18 +283,6 @@ class Task(SpecModel):
         if layout.state_names != self.state_layout.state_names:
             raise ValueError(f"layout {layout.state_names} is not the {self.system.kind} layout")
 
-    def updated(self, changes: Mapping[str, Any], source: str = "<updated task>") -> Task:
-        """A validated copy with ``changes`` applied, keyed by dotted paths (``"cost.width"``).
-
-        Raises :class:`pilco_cli.errors.PilcoUserError` naming ``source`` for an invalid result.
-        """
-        from pilco_cli.spec.loading import task_from_data
-
-        data = self.model_dump(mode="json")
-        for path, value in changes.items():
-            _set_dotted(data, path.split("."), value)
-        return task_from_data(data, source)
-
 
 def _field_names(params_type: type) -> tuple[str, ...]:
     if dataclasses.is_dataclass(params_type):
@@ -304,14 +292,3 @@ def _field_names(params_type: type) -> tuple[str, ...]:
     if hasattr(params_type, "model_fields"):
         return tuple(params_type.model_fields)
     raise TypeError(f"{params_type!r} is not a dataclass, NamedTuple or pydantic model")
-
-
-def _set_dotted(data: Any, keys: Sequence[str], value: Any) -> None:
-    node = data
-    for key in keys[:-1]:
-        node = node[int(key)] if isinstance(node, list) else node.setdefault(key, {})
-    last = keys[-1]
-    if isinstance(node, list):
-        node[int(last)] = value
-    else:
-        node[last] = value
