@@ -374,8 +374,8 @@ def _inspect_task(found: RunCheck) -> None:
             found.pending_task = last["task_yaml"]
             return
     found.fingerprint = (
-        f"{TASK_FILE} is not the task this run was made with ({_task_names(text, found)}; its "
-        f"SHA-256 differs from the {FINGERPRINT} in {RUN_FILE})"
+        f"{TASK_FILE} is not the task this run was made with ({_task_names(text, found)}; the "
+        f"SHA-256 of {TASK_FILE} differs from the {FINGERPRINT} in {RUN_FILE})"
     )
 
 

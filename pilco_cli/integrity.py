@@ -81,11 +81,21 @@ def _digest_parts(group: h5py.Group) -> Iterator[bytes]:
         if isinstance(child, h5py.Group):
             yield b"group" + _framed(name.encode())
         elif isinstance(child, h5py.Dataset):
-            value = b"" if child.fletcher32 else value_bytes(read_dataset(child))
+            value = b"" if child.fletcher32 else value_bytes(_read_named(child))
             meta = f"{child.dtype.str}{child.shape}{child.fletcher32}".encode()
             yield b"dataset" + _framed(name.encode()) + _framed(meta) + _framed(value)
         else:
             raise IntegrityError(child.name, "is neither a group nor a dataset")
+
+
+def _read_named(dataset: h5py.Dataset) -> Any:
+    """:func:`read_dataset`, a failure raised as IntegrityError naming the dataset."""
+    try:
+        return read_dataset(dataset)
+    except IntegrityError:
+        raise
+    except Exception as error:  # h5py raises many types for damaged data
+        raise IntegrityError(dataset.name, describe(error)[1]) from None
 
 
 def group_digest(group: h5py.Group) -> str:
@@ -153,5 +163,5 @@ def describe(error: BaseException) -> tuple[str, str]:
     if "filter returned failure" in text:
         return "", "fails its Fletcher-32 checksum"
     if "metadata checksum" in text:
-        return "", "has HDF5 metadata that fails its checksum"
+        return "", "HDF5 metadata fails its checksum"
     return "", f"cannot be read ({type(error).__name__}: {text[:120]})"
