@@ -24,6 +24,7 @@ import importlib.metadata
 import os
 import platform
 import re
+import unicodedata
 from collections.abc import Iterator
 from datetime import UTC, datetime
 from pathlib import Path
@@ -108,7 +109,9 @@ class RunDirectory:
         now = datetime.now(UTC)
         auto = path is None
         if auto:
-            safe_name = re.sub(r"[^A-Za-z0-9._-]+", "-", task_name).strip("-.") or "run"
+            # Task names hold letters of any script (spec/task.py); NFC keeps one spelling of each.
+            normalised = unicodedata.normalize("NFC", task_name)
+            safe_name = re.sub(r"[^\w.-]+", "-", normalised).strip("-.") or "run"
             path = Path(runs_root) / f"{safe_name}-{now.strftime('%Y%m%dT%H%M%SZ')}"
         attributes = root_attributes(
             __version__,

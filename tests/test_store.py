@@ -427,6 +427,14 @@ def test_automatic_names_are_task_and_utc_stamp_and_never_collide(tmp_path):
     assert all(RunDirectory.open(run.path).task_yaml() == TASK_YAML for run in created)
 
 
+def test_automatic_names_keep_the_letters_of_any_script(tmp_path):
+    decomposed = "Pe\u0301ndulo カートポール"  # "e" + combining acute accent
+    run = RunDirectory.create(
+        None, runs_root=tmp_path, task_name=decomposed, task_yaml=TASK_YAML, seed=1
+    )
+    assert re.fullmatch(r"P\u00e9ndulo-カートポール-\d{8}T\d{6}Z", run.path.name), run.path.name
+
+
 def test_half_created_runs_of_dead_processes_are_removed(tmp_path):
     stale = tmp_path / ".old.creating-999999"
     stale.mkdir()
