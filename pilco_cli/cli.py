@@ -205,14 +205,8 @@ def train(
                 "--resume takes the task and seed of the run",
                 fix="pass only --resume RUN_DIR",
             )
-        run = _open_run(resume, write=True, drop_damaged=True)
-        if run.recovered:
-            typer.echo(f"{PROGRAM}: {run.recovered}", err=True)
-    else:
-        if task_file is None:
-            raise PilcoUserError("no task file given", fix="pass TASK.yaml or --resume RUN_DIR")
-        task = load_task(task_file)
-        run, task = _create_run(task, run_dir, seed)
+    elif task_file is None:
+        raise PilcoUserError("no task file given", fix="pass TASK.yaml or --resume RUN_DIR")
     console, errors = Console(), Console(stderr=True)
     stop_requested: list[int] = []
 
@@ -228,8 +222,17 @@ def train(
             raise KeyboardInterrupt
         display(kind, data)
 
+    # Installed before the run is opened or created, so that a signal during the open (or the
+    # rebuild of a damaged run) also stops at the first event, with exit 130.
     previous = {sig: signal.signal(sig, interrupt) for sig in (signal.SIGINT, signal.SIGTERM)}
+    run = None
     try:
+        if resume is not None:
+            run = _open_run(resume, write=True, drop_damaged=True)
+            if run.recovered:
+                typer.echo(f"{PROGRAM}: {run.recovered}", err=True)
+        else:
+            run, _ = _create_run(load_task(task_file), run_dir, seed)
         with run:
             context = run_context(run)
             display = train_progress(context.task.name, context.task.policy_searches, console)
@@ -241,7 +244,7 @@ def train(
     except BaseException:
         # The stop may surface as another exception from inside a library call (an optimiser
         # calling back); what is complete is stored either way.
-        if not stop_requested:
+        if not stop_requested or run is None:
             raise
         errors.print(
             f"interrupted: everything completed is stored in {run.path}; "

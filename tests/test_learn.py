@@ -128,6 +128,31 @@ def test_resume_after_interruption_gives_identical_results(trained: Path, tmp_pa
             assert resumed[key] == value, key
 
 
+def test_a_sigterm_while_the_run_is_opened_stops_with_exit_130(
+    trained: Path, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    import shutil
+
+    import pilco_cli.cli as cli
+
+    copy = tmp_path / "run"
+    shutil.copytree(trained, copy)
+    before = _learning_content(copy)
+    opened = cli._open_run
+
+    def open_and_be_terminated(*args, **kwargs):
+        os.kill(os.getpid(), signal.SIGTERM)  # delivered while `train` holds its handler
+        return opened(*args, **kwargs)
+
+    monkeypatch.setattr(cli, "_open_run", open_and_be_terminated)
+    assert main(["train", "--resume", str(copy)]) == 130
+    assert "interrupted: everything completed is stored" in capsys.readouterr().err
+    after = _learning_content(copy)
+    assert before.keys() == after.keys()
+    assert all(np.array_equal(before[key], after[key]) for key in before)
+    assert signal.getsignal(signal.SIGTERM) is signal.SIG_DFL
+
+
 @pytest.mark.slow
 def test_sigint_leaves_a_resumable_run(tmp_path: Path) -> None:
     task = _cheap_task(tmp_path / "task.yaml", searches=3)
