@@ -1,5 +1,6 @@
-"""The simulated systems: equations of motion against energy, power, equilibria, the notes'
-reference values, and the report's cost matrices."""
+"""The simulated systems: equations of motion against energy, power, equilibria, the unicycle's
+reference values (the notes, written down in ``docs/unicycle.md``), and the report's cost
+matrices."""
 
 from __future__ import annotations
 

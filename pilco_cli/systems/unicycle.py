@@ -1,4 +1,5 @@
-"""Robotic unicycle: ``docs/unicycle.md`` (section 3.7.4, table C.4, cost eq. 3.47).
+"""Robotic unicycle: ``docs/unicycle.md`` (section 3.7.4, table C.4, cost eq. 3.47). "The
+notes" below are the equations, constants and reference values written down there.
 
 State ``[dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, x, y, theta, phi, psi_w, psi_f, psi_t]``: roll,
 yaw, wheel, frame-pitch and turntable rates, the contact point, and the five angles. Inputs
