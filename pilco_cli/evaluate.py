@@ -45,7 +45,12 @@ from pilco_cli.context import LearningContext, Stream, run_context, stream_rng
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.interaction import incurred_distance_and_cost, interact, policy_controller
 from pilco_cli.record import EvaluationRecord
-from pilco_cli.spec.limits import LIMITS_DOC, MAX_TEST_ROLLOUTS, MAX_TEST_SAMPLES
+from pilco_cli.spec.limits import (
+    LIMITS_DOC,
+    MAX_TEST_ROLLOUTS,
+    MAX_TEST_SAMPLES,
+    most_test_rollouts,
+)
 from pilco_cli.store import RunDirectory
 
 NEGLIGIBLE_ERROR_BAR = 0.05
@@ -87,14 +92,14 @@ def rollout_count(requested: int | None, default: int, steps: int) -> int:
     refused outside 1..MAX_TEST_ROLLOUTS or above MAX_TEST_SAMPLES steps in all."""
     name = "--rollouts" if requested is not None else "evaluation.rollouts"
     count = int(default if requested is None else requested)
-    most = min(MAX_TEST_ROLLOUTS, MAX_TEST_SAMPLES // max(steps, 1))
+    most = most_test_rollouts(steps)
     if not 1 <= count <= MAX_TEST_ROLLOUTS:
         raise PilcoUserError(
             f"{count} is outside 1..{MAX_TEST_ROLLOUTS:,} (the limit of an evaluation)",
             where=name,
             fix=f"pass 1..{most:,}; {LIMITS_DOC}",
         )
-    if count * steps > MAX_TEST_SAMPLES:
+    if count > most:
         raise PilcoUserError(
             f"{count:,} rollouts of {steps:,} steps are more than {MAX_TEST_SAMPLES:,} steps, the "
             "most an evaluation simulates at once",

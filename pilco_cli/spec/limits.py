@@ -141,6 +141,12 @@ LIMITS = (
 )
 
 
+def most_test_rollouts(steps: int) -> int:
+    """The most test rollouts of ``steps`` steps one evaluation may simulate: at most
+    MAX_TEST_ROLLOUTS, and MAX_TEST_SAMPLES steps in all (all rollouts are held at once)."""
+    return min(MAX_TEST_ROLLOUTS, MAX_TEST_SAMPLES // max(steps, 1))
+
+
 def limits_markdown() -> str:
     """The limits as a Markdown table: what, bound, reason."""
     rows = ["| what | limit | why |", "| --- | --- | --- |"]

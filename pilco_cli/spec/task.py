@@ -31,6 +31,7 @@ from pilco_cli.spec.limits import (
     MAX_NAME_CHARACTERS,
     MAX_TEST_SAMPLES,
     MAX_TRAINING_POINTS,
+    most_test_rollouts,
 )
 from pilco_cli.spec.sections import (
     ControlSpec,
@@ -239,12 +240,12 @@ class Task(SpecModel):
                 f"use fewer or shorter rollouts or searches; {LIMITS_DOC}",
             )
         rollouts, duration = self.evaluation.rollouts, steps["evaluation.duration"]
-        if rollouts * duration > MAX_TEST_SAMPLES:
+        if rollouts > most_test_rollouts(duration):
             raise FieldError(
                 "evaluation.rollouts",
                 f"{rollouts:,} rollouts of {duration:,} steps are {rollouts * duration:,} steps, "
                 f"over the limit of {MAX_TEST_SAMPLES:,} for one evaluation",
-                f"use at most {MAX_TEST_SAMPLES // duration:,} rollouts or a shorter "
+                f"use at most {most_test_rollouts(duration):,} rollouts or a shorter "
                 f"evaluation.duration; {LIMITS_DOC}",
             )
 
