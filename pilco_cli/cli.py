@@ -121,19 +121,9 @@ EXIT_INTERRUPTED = 130
 
 
 def _create_run(task: Task, run_dir: Path | None, seed: int | None):
-    from pilco_cli.spec import dump_task, updated_task
-    from pilco_cli.store import RunDirectory
+    from pilco_cli.context import create_run
 
-    run_seed = task.seed if seed is None else seed
-    if seed is not None:
-        task = updated_task(task, {"seed": seed})
-    return RunDirectory.create(
-        run_dir,
-        runs_root=RUNS_ROOT,
-        task_name=task.name,
-        task_yaml=dump_task(task),
-        seed=run_seed,
-    ), task
+    return create_run(task, run_dir, seed=seed, runs_root=RUNS_ROOT)
 
 
 def _open_run(path: Path, write: bool = False, drop_damaged: bool = False):
@@ -155,22 +145,22 @@ def simulate(
     """
     from rich.console import Console
 
-    from pilco_cli.context import build_context
+    from pilco_cli.context import run_context
     from pilco_cli.learn.loop import collect_random_rollouts
     from pilco_cli.progress import key_value_table
     from pilco_cli.spec import load_task
 
     task = load_task(task_file)
-    run, task = _create_run(task, run_dir, seed)
+    run = _create_run(task, run_dir, seed)
     with run:
-        context = build_context(task)
+        context = run_context(run)
         stored = collect_random_rollouts(context, run, count=rollouts)
     rows = [("run directory", str(run.path))]
     rows += [
         (f"rollout {r.index:03d}", f"{len(r.actions)} steps{' (aborted)' if r.aborted else ''}")
         for r in stored
     ]
-    Console().print(key_value_table(f"{task.name}: random rollouts", rows))
+    Console().print(key_value_table(f"{context.task.name}: random rollouts", rows))
 
 
 @app.command()
@@ -232,7 +222,7 @@ def train(
             if run.recovered:
                 typer.echo(f"{PROGRAM}: {run.recovered}", err=True)
         else:
-            run, _ = _create_run(load_task(task_file), run_dir, seed)
+            run = _create_run(load_task(task_file), run_dir, seed)
         with run:
             context = run_context(run)
             display = train_progress(context.task.name, context.task.policy_searches, console)
@@ -290,22 +280,119 @@ def evaluate(
 
 @app.command()
 def report(
-    run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="An evaluated run directory.")],
+    run_dir: Annotated[
+        Path,
+        typer.Argument(metavar="RUN_DIR|SWEEP_DIR", help="An evaluated run, or a sweep directory."),
+    ],
     out: opt.ReportDir = None,
+    animate: Annotated[
+        bool,
+        typer.Option("--animate", help="Also write animation.gif of a few test rollouts."),
+    ] = False,
 ) -> None:
-    """Draw the figures and a summary of an evaluated run.
+    """Draw the figures and a summary of an evaluated run or of a sweep.
 
-    PNG figures of the distance histogram, the predicted and empirical cost quantiles and the
-    learning progress (Figures 3.14-3.16), and summary.md with the rows of Table 3.2, in
-    RUN_DIR/report/ or --out.
+    Of a run: PNG figures of the distance histogram, the predicted and empirical cost quantiles
+    and the learning progress (Figures 3.14-3.16), the learning curve where `pilco evaluate
+    --all-searches` stored one, and summary.md with the rows of Table 3.2, in RUN_DIR/report/ or
+    --out; --animate adds an animated GIF of test rollouts. Of a sweep: per variant the median,
+    interquartile range, minimum and maximum over seeds, the learning curves over seeds
+    (learning_curves.png), summary.md and summary.json, in SWEEP_DIR/report/ or --out.
     """
-    from pilco_cli.report import write_report
+    from pilco_cli.report import prepare_report_directory
+    from pilco_cli.sweep.manifest import is_sweep
 
-    run = _open_run(run_dir)
-    with run:
-        written = write_report(run, out if out is not None else run.path / "report")
+    target = out if out is not None else run_dir / "report"
+    if is_sweep(run_dir):
+        from pilco_cli.sweep.summary import write_sweep_report
+
+        if animate:
+            raise PilcoUserError(
+                "--animate draws the rollouts of one run",
+                where=str(run_dir),
+                fix="pass one run directory of the sweep, SWEEP_DIR/VARIANT/seed-S",
+            )
+        prepare_report_directory(target)
+        written = write_sweep_report(run_dir, target)
+    else:
+        from pilco_cli.report import write_report
+
+        run = _open_run(run_dir)
+        with run:
+            written = write_report(run, target)
+            if animate:
+                from pilco_cli.animate import write_animation
+
+                written.append(write_animation(run, target / "animation.gif"))
     for path in written:
         typer.echo(str(path))
+
+
+SWEEPS_ROOT = Path("sweeps")
+_ARGUMENTS: list[str] = []  # the command line main() runs, for the resume hint
+
+
+@app.command()
+def sweep(
+    task_file: Annotated[Path, typer.Argument(metavar="TASK.yaml", help="Task file.")],
+    seeds: opt.Seeds = "0",
+    settings: opt.Settings = None,
+    grid: opt.Grid = None,
+    out: opt.SweepDir = None,
+    address: opt.RayAddress = None,
+    cpus_per_run: opt.CpusPerRun = 1,
+    curve_rollouts: opt.CurveRollouts = None,
+) -> int:
+    """Train and evaluate many seeds and variants of a task, as Ray tasks.
+
+    Each (variant, seed) pair is an ordinary run directory under SWEEP_DIR/VARIANT/seed-S: what
+    `pilco train --seed S` and `pilco evaluate --all-searches` give on --cpus-per-run CPUs.
+    SWEEP_DIR/sweep.json is the manifest (variants, and each run's state and result). Without
+    --address, a local Ray cluster of this machine's CPUs runs the sweep; with it, the sweep joins
+    that cluster, and SWEEP_DIR must be on a file system every node sees at the same path. The same
+    command run again skips complete runs and resumes the others; Ctrl-C stops every run after its
+    last complete step (exit 130). A failed run is reported and the others go on (exit 1).
+    `pilco report SWEEP_DIR` gives the statistics over seeds and the learning curves.
+    """
+    from rich.console import Console
+
+    from pilco_cli.spec import load_task
+    from pilco_cli.sweep.execute import install_stop_handler, plan_manifest, run_sweep
+    from pilco_cli.sweep.plan import parse_grid, parse_seeds, parse_settings, resolve_variants
+
+    seed_list = parse_seeds(seeds)
+    fixed = parse_settings(settings or [])
+    swept = parse_grid(grid or [])
+    task = load_task(task_file)
+    variants = resolve_variants(task, fixed, swept, str(task_file))
+    if all(v.error is not None for v in variants):
+        raise PilcoUserError(variants[0].error or "no valid variant")
+    sweep_dir = out if out is not None else SWEEPS_ROOT / task.name
+    try:
+        sweep_dir.mkdir(parents=True, exist_ok=True)
+    except OSError as error:
+        raise PilcoUserError(
+            f"cannot create the sweep directory: {error.strerror or error}",
+            where=str(sweep_dir),
+            fix="pass --out a directory you may write to",
+        ) from error
+    manifest = plan_manifest(
+        task_file, task, variants, seed_list, fixed, swept, cpus_per_run, curve_rollouts, sweep_dir
+    )
+    asked, restore = install_stop_handler()
+    try:
+        return run_sweep(
+            manifest,
+            variants,
+            sweep_dir,
+            address=address,
+            command=[PROGRAM, *_ARGUMENTS],
+            console=Console(),
+            errors=Console(stderr=True),
+            stop_requested=asked,
+        )
+    finally:
+        restore()
 
 
 @app.command()
@@ -337,6 +424,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     """
     command = typer.main.get_command(app)
     arguments = list(sys.argv[1:] if argv is None else argv)
+    _ARGUMENTS[:] = arguments
     try:
         result = command.main(args=arguments, prog_name=PROGRAM, standalone_mode=False)
     except PilcoUserError as error:

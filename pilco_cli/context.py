@@ -12,6 +12,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 from enum import IntEnum
+from pathlib import Path
 from typing import TYPE_CHECKING, Any
 
 import numpy as np
@@ -208,3 +209,19 @@ def run_context(run: RunDirectory, seed: int | None = None) -> LearningContext:
     task = parse_task(run.task_yaml(), source=str(run.task_file))
     stored_seed = int(run.attributes()["seed"])
     return build_context(task, seed=stored_seed if seed is None else seed)
+
+
+def create_run(
+    task: Task, path: Path | None, *, seed: int | None = None, runs_root: Path = Path("runs")
+) -> RunDirectory:
+    """A new run directory of ``task`` (with ``seed`` instead of the task's, if given), as
+    ``pilco train`` and ``pilco sweep`` create it: the resolved task with its seed as
+    ``task.yaml``, at ``path`` or ``runs_root/<task>-<UTC stamp>``, write-locked."""
+    from pilco_cli.spec import dump_task, updated_task
+    from pilco_cli.store import RunDirectory
+
+    if seed is not None:
+        task = updated_task(task, {"seed": seed})
+    return RunDirectory.create(
+        path, runs_root=runs_root, task_name=task.name, task_yaml=dump_task(task), seed=task.seed
+    )

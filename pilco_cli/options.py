@@ -108,3 +108,61 @@ ReportDir = Annotated[
         help="Output directory, created if need be (default: RUN_DIR/report).",
     ),
 ]
+Seeds = Annotated[
+    str,
+    typer.Option(
+        "--seeds",
+        metavar="SEEDS",
+        help="Seeds: ranges and lists such as 0-9 or 0,3,5-7 (default: 0).",
+    ),
+]
+Settings = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--set",
+        metavar="KEY.PATH=VALUE",
+        help="A setting of every variant, a dotted path of the resolved task (repeatable).",
+    ),
+]
+Grid = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--grid",
+        metavar="KEY.PATH=V1,V2",
+        help="A setting swept over; the variants are the product of the grids (repeatable).",
+    ),
+]
+SweepDir = Annotated[
+    Path | None,
+    typer.Option(
+        "--out",
+        metavar="SWEEP_DIR",
+        help="Sweep directory, created if need be (default: sweeps/<task name>).",
+    ),
+]
+RayAddress = Annotated[
+    str | None,
+    typer.Option(
+        "--address",
+        metavar="RAY_ADDRESS",
+        help="Join this Ray cluster (default: start a local one on this machine).",
+    ),
+]
+CpusPerRun = Annotated[
+    int,
+    typer.Option(
+        "--cpus-per-run",
+        metavar="N",
+        callback=bounded(1, "MAX_CPUS_PER_RUN", "CPUs of one run"),
+        help="CPUs each run gets, 1..1024: its XLA and BLAS threads are pinned to them.",
+    ),
+]
+CurveRollouts = Annotated[
+    int | None,
+    typer.Option(
+        "--curve-rollouts",
+        metavar="R",
+        callback=bounded(1, "MAX_TEST_ROLLOUTS", "the limit of an evaluation"),
+        help="Test rollouts of each search's policy in the learning curve (default: the task's).",
+    ),
+]

@@ -220,7 +220,7 @@ def write_report(run: RunDirectory, out: Path) -> list[Path]:
             where=str(run.path),
             fix="run `pilco evaluate` on it first",
         )
-    _report_directory(out)
+    prepare_report_directory(out)
     try:
         return _write_report(run, out)
     except OSError as error:
@@ -234,7 +234,7 @@ def write_report(run: RunDirectory, out: Path) -> list[Path]:
 REPORT_DIRECTORY_FIX = "pass --out a new directory, or an existing one you may write to"
 
 
-def _report_directory(out: Path) -> None:
+def prepare_report_directory(out: Path) -> None:
     """Create the report directory ``out`` (and its parents), or refuse it in one line."""
     try:
         out.mkdir(parents=True, exist_ok=True)

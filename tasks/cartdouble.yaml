@@ -15,6 +15,7 @@
 # seeds go on from those runs (bench_learning.py --continue-from, which checks that and records
 # the amendment in the run).
 name: cartdouble
+reproduces: "3.11"    # the report's results table (pilco report of a sweep shows its row)
 seed: 0
 system:
   kind: cartdouble

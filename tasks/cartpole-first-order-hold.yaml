@@ -4,6 +4,7 @@
 # 7.6 % failures).
 # State order [x, dx, dtheta, theta]; theta is measured anticlockwise from hanging down.
 name: cartpole-first-order-hold
+reproduces: "3.3"    # the report's results table (pilco report of a sweep shows its row)
 seed: 0
 system:
   kind: cartpole

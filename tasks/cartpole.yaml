@@ -2,6 +2,7 @@
 # Report: section 3.7.1, Table C.1 (parameters) and Table 3.2 (results: 98.3 % success, 1.5 % fail).
 # State order [x, dx, dtheta, theta]; theta is measured anticlockwise from hanging down.
 name: cartpole
+reproduces: "3.2"    # the report's results table (pilco report of a sweep shows its row)
 seed: 0
 system:
   kind: cartpole

@@ -3,6 +3,7 @@
 # u1, u2 in [-2, 2] N m; results: 98.5 % success, 1.5 % failures). Everything the report does not
 # change is taken from Table C.2.
 name: pendubot-two-actuators
+reproduces: "3.10"    # the report's results table (pilco report of a sweep shows its row)
 seed: 0
 system:
   kind: pendubot

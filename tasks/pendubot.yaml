@@ -7,6 +7,7 @@
 # in a whip that throws the links past the upright (0.0-0.1 % success,
 # benchmarks/results/pendubot-random1.md).
 name: pendubot
+reproduces: "3.9"    # the report's results table (pilco report of a sweep shows its row)
 seed: 0
 system:
   kind: pendubot

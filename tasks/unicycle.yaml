@@ -5,6 +5,7 @@
 # psi_t]; the report's learned 10-D state drops the contact point x, y; ours also drops phi,
 # psi_w and psi_t (model.learned_state, below).
 name: unicycle
+reproduces: "3.12"    # the report's results table (pilco report of a sweep shows its row)
 seed: 0
 system:
   kind: unicycle

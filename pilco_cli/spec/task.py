@@ -33,6 +33,7 @@ from pilco_cli.spec.limits import (
     MAX_TRAINING_POINTS,
     most_test_rollouts,
 )
+from pilco_cli.spec.report_tables import ReportTable
 from pilco_cli.spec.sections import (
     ControlSpec,
     CostSpec,
@@ -114,6 +115,11 @@ class Task(SpecModel):
     model: ModelSpec = spec_field(description="GP dynamics model settings.")
     optimizer: OptimizerSpec = spec_field(OptimizerSpec(), description="Optimiser budgets.")
     evaluation: EvaluationSpec = spec_field(description="Evaluation settings (Algorithm 3).")
+    reproduces: ReportTable | None = spec_field(
+        None,
+        description="The report's results table this task reproduces (3.2, 3.3, 3.9, 3.10, 3.11, "
+        "3.12): `pilco report` of a sweep shows its row beside the statistics over seeds.",
+    )
 
     @model_validator(mode="before")
     @classmethod

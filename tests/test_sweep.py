@@ -1,0 +1,282 @@
+"""``pilco sweep`` and the sweep report, on a cheap cart-pole task and a local 2-CPU Ray cluster.
+
+The sweep of the module fixture has 2 seeds x 3 variants, one of which is not a valid task: its
+runs are reported as failed while the other four complete. The tests check the manifest and the
+statistics against the run files, that a sweep run is bit for bit the run ``pilco train --seed S``
+and ``pilco evaluate --all-searches`` give on one CPU, that Ctrl-C stops with exit 130 and that a
+sweep whose driver was killed resumes, with the same command, to the same result.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import shutil
+import signal
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+from hypothesis import given
+from hypothesis import strategies as st
+
+from pilco_cli.cli import main
+from pilco_cli.errors import PilcoUserError
+from pilco_cli.spec import load_task
+from pilco_cli.store import RunDirectory
+from pilco_cli.sweep.manifest import COMPLETE, FAILED, read_manifest
+from pilco_cli.sweep.plan import parse_grid, parse_seeds, resolve_variants, variant_name
+from pilco_cli.sweep.summary import statistics, step_curves
+
+ROOT = Path(__file__).resolve().parents[1]
+sys.path.insert(0, str(ROOT / "tests"))
+from test_learn import _cheap_task, _learning_content  # noqa: E402
+
+GRID = "optimizer.policy_iterations=4,6,-1"
+GOOD = ("optimizer.policy_iterations=4", "optimizer.policy_iterations=6")
+BAD = "optimizer.policy_iterations=-1"
+
+
+# ---- plans: seeds, settings, variants (no Ray) -------------------------------------------------
+
+
+def test_seed_lists_and_ranges() -> None:
+    assert parse_seeds("0-3") == [0, 1, 2, 3]
+    assert parse_seeds("5, 0-2,1") == [5, 0, 1, 2]
+    assert parse_seeds("7") == [7]
+
+
+@pytest.mark.parametrize("text", ["", "a", "3-1", "1-", "-1", "0-99999", "1.5"])
+def test_bad_seeds_are_one_line(text: str) -> None:
+    with pytest.raises(PilcoUserError) as error:
+        parse_seeds(text)
+    assert error.value.where == "--seeds"
+    assert "\n" not in error.value.one_line()
+
+
+@given(st.lists(st.integers(0, 10**6), min_size=1, max_size=20))
+def test_seed_lists_round_trip(seeds: list[int]) -> None:
+    unique = list(dict.fromkeys(seeds))
+    assert parse_seeds(",".join(map(str, seeds))) == unique
+
+
+def test_grid_values_split_outside_brackets_and_name_variants() -> None:
+    grid = parse_grid(["cost.target=[0, 0, 0, 3.14],[1, 0, 0, 3.14]", "policy.basis_functions=5"])
+    assert grid == {
+        "cost.target": [[0, 0, 0, 3.14], [1, 0, 0, 3.14]],
+        "policy.basis_functions": [5],
+    }
+    assert variant_name({"optimizer.policy_iterations": 4}) == "optimizer.policy_iterations=4"
+    assert "/" not in variant_name({"name": "a/b"})
+
+
+def test_invalid_variant_is_kept_with_its_error_and_unknown_paths_refused(tmp_path: Path) -> None:
+    task = load_task(_cheap_task(tmp_path / "task.yaml"))
+    variants = resolve_variants(task, {}, parse_grid([GRID]), "task.yaml")
+    assert [v.name for v in variants] == [*GOOD, BAD]
+    assert [v.error is None for v in variants] == [True, True, False]
+    assert "policy_iterations" in variants[2].error
+    with pytest.raises(PilcoUserError, match="names no setting"):
+        resolve_variants(task, {"optimizer.no_such_setting": 1}, {}, "task.yaml")
+    with pytest.raises(PilcoUserError, match="--seeds"):
+        resolve_variants(task, {}, parse_grid(["seed=1,2"]), "task.yaml")
+
+
+def test_statistics_and_step_curves() -> None:
+    values = [0.2, 0.9, 0.5, None]
+    stats = statistics(values)
+    assert stats["median"] == pytest.approx(np.median([0.2, 0.9, 0.5, np.inf]))
+    assert stats["min"] == 0.2 and stats["max"] == "never" and stats["n"] == 4
+    table = step_curves(
+        [(np.array([1.0, 3.0]), np.array([0.1, 0.7])), (np.array([2.0]), np.array([0.5]))],
+        np.array([0.5, 1.0, 2.0, 3.0, 9.0]),
+    )
+    np.testing.assert_array_equal(table[0], [np.nan, 0.1, 0.1, 0.7, 0.7])
+    np.testing.assert_array_equal(table[1], [np.nan, np.nan, 0.5, 0.5, 0.5])
+
+
+def test_every_variant_invalid_is_bad_input(tmp_path: Path, capsys) -> None:
+    task = _cheap_task(tmp_path / "task.yaml")
+    code = main(["sweep", str(task), "--grid", "policy.basis_functions=-1,0", "--out", "x"])
+    assert code == 2
+    assert capsys.readouterr().err.count("\n") == 1
+    assert not (tmp_path / "x").exists()
+
+
+# ---- a real sweep on a local Ray cluster -------------------------------------------------------
+
+
+def _sweep_arguments(task: Path, out: Path, seeds: str = "0-1", grid: str = GRID) -> list[str]:
+    return ["sweep", str(task), "--seeds", seeds, "--grid", grid, "--out", str(out)]
+
+
+@pytest.fixture(scope="module")
+def swept(tmp_path_factory):
+    import ray
+
+    base = tmp_path_factory.mktemp("sweep")
+    task = _cheap_task(base / "task.yaml")
+    ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
+    try:
+        code = main(_sweep_arguments(task, base / "sweep"))
+        yield base, task, code
+    finally:
+        ray.shutdown()
+
+
+@pytest.mark.slow
+def test_sweep_completes_the_valid_runs_and_reports_the_failed_variant(swept) -> None:
+    base, _, code = swept
+    assert code == 1  # a run failed
+    manifest = read_manifest(base / "sweep")
+    states = {(e.variant, e.seed): e.state for e in manifest.runs}
+    assert states == {
+        **{(v, s): COMPLETE for v in GOOD for s in (0, 1)},
+        **{(BAD, s): FAILED for s in (0, 1)},
+    }
+    for entry in manifest.runs:
+        if entry.state == FAILED:
+            assert "policy_iterations" in entry.error
+            continue
+        with RunDirectory.open(base / "sweep" / entry.directory) as run:
+            assert run.attributes()["seed"] == entry.seed
+            assert run.attributes()["cpus"] == 1
+            assert entry.result["summary"] == pytest.approx(run.evaluation().summary)
+            assert len(run.evaluation_curve().search) == 2
+
+
+@pytest.mark.slow
+def test_sweep_report_statistics_are_those_of_the_run_files(swept, capsys) -> None:
+    base, _, _ = swept
+    assert main(["report", str(base / "sweep")]) == 0
+    report = base / "sweep" / "report"
+    assert {p.name for p in report.iterdir()} >= {
+        "summary.md",
+        "summary.json",
+        "learning_curves.png",
+    }
+    data = json.loads((report / "summary.json").read_text())
+    for variant in GOOD:
+        summaries = []
+        for seed in (0, 1):
+            with RunDirectory.open(base / "sweep" / variant / f"seed-{seed}") as run:
+                summaries.append(run.evaluation().summary)
+        for key in ("success_rate", "failure_rate", "interaction_time_s", "V_empirical"):
+            values = [s[key] for s in summaries]
+            stats = data["variants"][variant][key]
+            assert stats["median"] == pytest.approx(np.median(values))
+            assert stats["q25"] == pytest.approx(np.quantile(values, 0.25))
+            assert stats["min"] == pytest.approx(min(values))
+    assert data["reproduces"] == "3.2"
+    assert "Table 3.2" in (report / "summary.md").read_text()
+    assert [r["state"] for r in data["incomplete"]] == [FAILED, FAILED]
+
+
+@pytest.mark.slow
+def test_complete_sweep_rerun_skips_its_runs(swept, capsys) -> None:
+    base, task, _ = swept
+    began = time.perf_counter()
+    assert main(_sweep_arguments(task, base / "sweep")) == 1
+    assert time.perf_counter() - began < 10
+    assert "4 of 6 runs complete" in capsys.readouterr().out
+    other = _sweep_arguments(task, base / "sweep", grid="optimizer.policy_iterations=5")
+    assert main(other) == 2
+    assert "another sweep" in capsys.readouterr().err
+
+
+def _one_cpu() -> None:
+    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+
+
+@pytest.mark.slow
+def test_sweep_run_is_the_run_of_pilco_train_and_evaluate(swept) -> None:
+    base, task, _ = swept
+    data = yaml.safe_load(task.read_text())
+    data["optimizer"]["policy_iterations"] = 6
+    variant_task = base / "variant.yaml"
+    variant_task.write_text(yaml.safe_dump(data, sort_keys=False))
+    alone = base / "alone"
+    environment = {**os.environ, "PYTHONPATH": str(ROOT)}
+    for arguments in (
+        ["train", str(variant_task), "--seed", "1", "--run-dir", str(alone)],
+        ["evaluate", str(alone), "--all-searches"],
+    ):
+        subprocess.run(
+            [sys.executable, "-m", "pilco_cli.cli", *arguments],
+            check=True,
+            env=environment,
+            preexec_fn=_one_cpu,
+            capture_output=True,
+        )
+    swept_run = base / "sweep" / GOOD[1] / "seed-1"
+    ours, theirs = _learning_content(swept_run), _learning_content(alone)
+    assert ours.keys() == theirs.keys()
+    for key in ours:
+        np.testing.assert_array_equal(ours[key], theirs[key], err_msg=key)
+    with RunDirectory.open(swept_run) as a, RunDirectory.open(alone) as b:
+        assert a.evaluation().summary == b.evaluation().summary
+        np.testing.assert_array_equal(
+            a.evaluation_curve().V_empirical, b.evaluation_curve().V_empirical
+        )
+        assert a.task_yaml() == b.task_yaml()
+
+
+def _start_driver(arguments: list[str], log: Path) -> subprocess.Popen:
+    environment = {**os.environ, "PYTHONPATH": str(ROOT)}
+    handle = open(log, "w")
+    return subprocess.Popen(
+        [sys.executable, "-m", "pilco_cli.cli", *arguments],
+        env=environment,
+        stdout=handle,
+        stderr=subprocess.STDOUT,
+        start_new_session=True,
+    )
+
+
+def _wait_for_search(sweep: Path, done: int, limit_s: float = 240.0) -> None:
+    began = time.time()
+    while time.time() - began < limit_s:
+        for path in (sweep / "status").glob("*.json"):
+            try:
+                if json.loads(path.read_text()).get("done", 0) >= done:
+                    return
+            except ValueError:
+                pass
+        time.sleep(0.5)
+    raise AssertionError("the sweep made no progress")
+
+
+@pytest.mark.slow
+def test_ctrl_c_then_sigkill_of_the_driver_then_the_same_command_resumes(swept, tmp_path) -> None:
+    base, task, _ = swept
+    out = tmp_path / "again"
+    arguments = _sweep_arguments(task, out, seeds="0", grid="optimizer.policy_iterations=4")
+    driver = _start_driver(arguments, tmp_path / "first.log")
+    _wait_for_search(out, 0)
+    time.sleep(2)
+    os.killpg(driver.pid, signal.SIGINT)  # Ctrl-C reaches the whole foreground group
+    assert driver.wait(timeout=240) == 130
+    log = (tmp_path / "first.log").read_text()
+    assert "continue with the same command" in log and "Traceback" not in log
+    assert read_manifest(out).runs[0].state == "interrupted"
+
+    shutil.rmtree(out / "status")
+    driver = _start_driver(arguments, tmp_path / "second.log")
+    _wait_for_search(out, 1)
+    os.killpg(driver.pid, signal.SIGKILL)
+    driver.wait(timeout=60)
+    time.sleep(1)
+
+    assert main(arguments) == 0
+    resumed = out / GOOD[0] / "seed-0"
+    uninterrupted = base / "sweep" / GOOD[0] / "seed-0"
+    ours, theirs = _learning_content(resumed), _learning_content(uninterrupted)
+    assert ours.keys() == theirs.keys()
+    for key in ours:
+        np.testing.assert_array_equal(ours[key], theirs[key], err_msg=key)
+    with RunDirectory.open(resumed) as a, RunDirectory.open(uninterrupted) as b:
+        assert a.evaluation().summary == b.evaluation().summary
