@@ -12,7 +12,8 @@ from every rollout before it, so the intact steps (:meth:`RunCheck.intact_steps`
 first damaged or missing one: a damaged rollout drops the searches that learned from it, a damaged
 search drops itself, the searches after it and their trials. J is read off an intact trial (its
 index less its search); when no trial is intact, a damaged rollout may be a random one, and every
-search is dropped.
+search is dropped. The evaluation's learning curve (``/evaluation/curve``) is checked as a part of
+its own; a resume keeps the evaluation only with an intact curve (or none).
 """
 
 from __future__ import annotations
@@ -31,13 +32,16 @@ from pilco_cli.h5tree import attributes_of, is_incomplete, read_tree
 from pilco_cli.integrity import CHECKSUM, check_storage, describe, verify_group
 from pilco_cli.record import (
     AMENDMENTS,
+    CURVE,
     EVALUATION,
+    EVALUATION_CURVE,
     FINGERPRINT,
     LAYOUT_VERSION,
     ROLLOUTS,
     ROOT_ATTRIBUTES,
     SEARCHES,
     UNVERIFIED_LAYOUT,
+    LearningCurve,
     group_name,
     member_path,
     task_fingerprint,
@@ -94,6 +98,8 @@ class RunCheck:
     storage: list[Part] = field(default_factory=list)  # HDF5 bookkeeping damaged, values intact
     records: dict[str, list[Part]] = field(default_factory=dict)  # container -> its records
     evaluation: Part | None = None
+    curve: Part | None = None  # the evaluation's learning curve, if it has one
+    curve_searches: str = ""  # an intact curve's searches and test rollouts, in words
     rollouts: dict[int, int] = field(default_factory=dict)  # intact rollout -> its policy_search
     evaluated_search: int | None = None
 
@@ -104,7 +110,7 @@ class RunCheck:
     def parts(self) -> list[Part]:
         """Every record group found, in the order of :func:`inspect`."""
         parts = [part for name in CONTAINERS for part in self.records.get(name, [])]
-        return parts + ([self.evaluation] if self.evaluation is not None else [])
+        return parts + [part for part in (self.evaluation, self.curve) if part is not None]
 
     def damaged(self) -> list[Part]:
         """Every part with a problem: damaged lists of records, bookkeeping, then records."""
@@ -119,6 +125,8 @@ class RunCheck:
             words += [f"{name} {_ranges(good)}"] if good else []
         if self.evaluation is not None and not self.evaluation.problem:
             words.append(EVALUATION)
+        if self.curve is not None and not self.curve.problem:
+            words.append("learning curve")
         return ", ".join(words)
 
     def problems(self) -> list[PilcoUserError]:
@@ -153,6 +161,9 @@ class RunCheck:
             fingerprint = "an amendment stopped before task.yaml was replaced (opening ends it)"
         problem = self.evaluation and self.evaluation.problem
         evaluation = f"damaged ({problem})" if problem else "intact" if self.evaluation else "none"
+        problem = self.curve and self.curve.problem
+        curve = f"intact ({self.curve_searches})" if self.curve else "none"
+        curve = f"damaged ({problem})" if problem else curve
         rows = [
             f"{self.path}: layout_version {self.layout}, {state}",
             "  root attributes   intact",
@@ -165,7 +176,8 @@ class RunCheck:
             text += f", damaged: {_ranges(bad)}" if bad else ""
             text += f", the list is damaged ({self.lists[name]})" if name in self.lists else ""
             rows.append(f"  {name:<17} {text if parts or name in self.lists else 'none'}")
-            rows += [f"  {EVALUATION:<17} {evaluation}"] if name == SEARCHES else []
+            if name == SEARCHES:
+                rows += [f"  {EVALUATION:<17} {evaluation}", f"  {'learning curve':<17} {curve}"]
         if self.storage:
             damaged = ", ".join(part.path for part in self.storage)
             rows.append(f"  HDF5 bookkeeping  damaged in {damaged} (values intact)")
@@ -187,6 +199,7 @@ class RunCheck:
             searches = min(s, 1) if whole else 0
         amendments = tuple(p.path for p in self.records.get(AMENDMENTS, []) if not p.problem)
         evaluation = self.evaluation is not None and not self.evaluation.problem
+        evaluation = evaluation and not (self.curve is not None and self.curve.problem)
         evaluation = evaluation and (self.evaluated_search or 0) < searches
         dropped = [
             f"{name} from {group_name(start)} on"
@@ -260,10 +273,18 @@ def inspect(path: Path) -> RunCheck:
         for name in CONTAINERS:
             _inspect_container(found, handle, name)
         if EVALUATION in handle:
-            found.evaluation = _inspect_record(found, handle, EVALUATION)
+            found.evaluation = _inspect_record(found, handle, EVALUATION, skip=(CURVE,))
+            summary: dict[str, Any] = {}
             with contextlib.suppress(Exception):  # the search tested, if the summary says
-                summary = read_tree(handle[EVALUATION], verify=False)["summary_json"]
-                found.evaluated_search = int(json.loads(str(summary))["search"])
+                text = read_tree(handle[EVALUATION], verify=False, skip=(CURVE,))["summary_json"]
+                parsed = json.loads(str(text))
+                found.evaluated_search = int(parsed["search"])
+                summary = dict(parsed)
+            has_curve = False
+            with contextlib.suppress(Exception):  # a damaged list of members: the evaluation's
+                has_curve = CURVE in handle[EVALUATION]
+            if has_curve:
+                found.curve = _inspect_curve(found, handle, summary)
     _inspect_task(found)
     return found
 
@@ -319,9 +340,12 @@ def _inspect_container(found: RunCheck, handle: h5py.File, name: str) -> None:
             parts.append(part)
 
 
-def _inspect_record(found: RunCheck, handle: h5py.File, path: str) -> Part | None:
-    """The state of one record group (for an intact rollout, its kind and search are noted);
-    None for an incomplete group of a layout 1 file, which its readers ignore."""
+def _inspect_record(
+    found: RunCheck, handle: h5py.File, path: str, skip: tuple[str, ...] = ()
+) -> Part | None:
+    """The state of one record group without its members named in ``skip`` (for an intact
+    rollout, its kind and search are noted); None for an incomplete group of a layout 1 file,
+    which its readers ignore."""
     try:
         group = handle[path]
         if not isinstance(group, h5py.Group):
@@ -330,7 +354,7 @@ def _inspect_record(found: RunCheck, handle: h5py.File, path: str) -> Part | Non
             if not found.verified:
                 return None
             return Part(path, "is marked incomplete, which no committed file holds")
-        read_tree(group, verify=found.verified)
+        read_tree(group, verify=found.verified, skip=skip)
         _check_storage(found, group, path)
         container, _, index = path.partition("/")
         if container == ROLLOUTS:
@@ -339,6 +363,26 @@ def _inspect_record(found: RunCheck, handle: h5py.File, path: str) -> Part | Non
     except Exception as error:
         return Part(path, _why(error, path))
     return Part(path, None)
+
+
+def _inspect_curve(found: RunCheck, handle: h5py.File, summary: dict[str, Any]) -> Part | None:
+    """The state of the evaluation's learning curve: intact, readable as a
+    :class:`~pilco_cli.record.LearningCurve` and belonging to the evaluation (whose table rows
+    are ``summary``, empty if unreadable); an intact curve's searches are noted in words."""
+    part = _inspect_record(found, handle, EVALUATION_CURVE)
+    if part is None or part.problem:
+        return part
+    group = handle[EVALUATION_CURVE]
+    try:
+        curve = LearningCurve.from_stored(read_tree(group, verify=False), attributes_of(group))
+    except ValueError as error:
+        return Part(EVALUATION_CURVE, str(error))
+    mismatch = curve.mismatch(summary) if summary else None
+    if mismatch:
+        return Part(EVALUATION_CURVE, f"belongs to another evaluation: it {mismatch}")
+    searches = _ranges([group_name(int(index)) for index in curve.search])
+    found.curve_searches = f"searches {searches}, {curve.rollouts} test rollouts each"
+    return part
 
 
 def _check_storage(found: RunCheck, group: h5py.Group, path: str, recurse: bool = True) -> None:

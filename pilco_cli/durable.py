@@ -183,7 +183,11 @@ class RunFiles:
         """Within ``with files.snapshot():`` all reads see the same committed state of the file.
 
         (Outside, each read opens the file anew and may see a newer state than the read before.)
+        A snapshot inside a snapshot is the outer one.
         """
+        if self._snapshot is not None:
+            yield self
+            return
         try:
             handle = h5py.File(self.path / RUN_FILE, "r")
         except Exception as error:

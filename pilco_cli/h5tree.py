@@ -135,8 +135,9 @@ def write_complete_group(
     seal_upwards(group)
 
 
-def read_tree(group: h5py.Group, verify: bool = True) -> dict:
-    """The nested dict :func:`write_tree` wrote (0-d datasets as Python scalars, strings as str).
+def read_tree(group: h5py.Group, verify: bool = True, skip: tuple[str, ...] = ()) -> dict:
+    """The nested dict :func:`write_tree` wrote (0-d datasets as Python scalars, strings as str),
+    without the members of ``group`` named in ``skip``.
 
     With ``verify``, every group read must match its checksum (:func:`verify_group`). A dataset
     that fails its Fletcher-32 sum or cannot be read raises IntegrityError naming it.
@@ -145,6 +146,8 @@ def read_tree(group: h5py.Group, verify: bool = True) -> dict:
         verify_group(group)
     tree: dict[str, Any] = {}
     for name, child in group.items():
+        if name in skip:
+            continue
         if isinstance(child, h5py.Group):
             tree[name] = read_tree(child, verify)
             continue

@@ -21,7 +21,15 @@ the records. Layout (``layout_version`` 2):
   ``policy/`` (``kind`` and the parameter arrays), ``prediction/`` (``state_mean`` (T+1, D),
   ``state_cov`` (T+1, D, D), ``cost_mean`` (T+1,), ``cost_var`` (T+1,)), ``optimizer/``
   (``objective`` trace, ``restart_objectives``, ``message``);
-- ``/evaluation/`` (:class:`EvaluationRecord`): written by ``pilco evaluate``;
+- ``/evaluation/`` (:class:`EvaluationRecord`): written by ``pilco evaluate``: datasets
+  ``states`` (R, steps+1, D), ``actions`` (R, steps, F), ``distance`` and ``cost`` (R, steps+1),
+  ``aborted`` (R,), ``predicted_cost_mean`` and ``predicted_cost_var`` (steps+1,), and
+  ``summary_json`` (the table rows);
+- ``/evaluation/curve/`` (:class:`LearningCurve`): only after ``pilco evaluate --all-searches``,
+  written in the same commit as the evaluation it belongs to (whose tested search is its last):
+  1-d datasets ``search`` (int), ``interaction_s``, ``success_rate`` (NaN where the task has no
+  success rate), ``failure_rate``, ``V_empirical`` and ``V_predicted``, one entry per search;
+  attributes ``rollouts`` (the test rollouts of every search) and ``test_seed``;
 - ``/amendments/NNN/`` (:class:`Amendment`): present only where the task file was changed during
   the run by a change that leaves every stored result as it is: datasets ``reason``,
   ``previous_task_yaml`` and ``task_yaml``.
@@ -52,6 +60,8 @@ FINGERPRINT = "task_fingerprint"
 ROLLOUTS = "rollouts"
 SEARCHES = "searches"
 EVALUATION = "evaluation"
+CURVE = "curve"  # the learning curve, a member of /evaluation
+EVALUATION_CURVE = f"{EVALUATION}/{CURVE}"
 AMENDMENTS = "amendments"
 ROLLOUT_KINDS = ("random", "policy")
 
@@ -312,7 +322,7 @@ class SearchRecord(NamedTuple):
         )
 
 
-# ---- evaluation and amendments --------------------------------------------------------------
+# ---- evaluation, its learning curve, and amendments -----------------------------------------
 
 
 class EvaluationRecord(NamedTuple):
@@ -336,6 +346,87 @@ class EvaluationRecord(NamedTuple):
     def from_tree(cls, tree: dict) -> EvaluationRecord:
         arrays = {name: tree[name] for name in cls._fields if name != "summary"}
         return cls(**arrays, summary=json.loads(str(tree["summary_json"])))
+
+
+CURVE_ARRAYS = (
+    "search",
+    "interaction_s",
+    "success_rate",
+    "failure_rate",
+    "V_empirical",
+    "V_predicted",
+)
+
+
+class LearningCurve(NamedTuple):
+    """``/evaluation/curve``: the policy of every search tested on the same test rollouts.
+
+    Entry i is search ``search[i]``'s policy, learned from ``interaction_s[i]`` seconds of
+    interaction (:meth:`Experience.before`), tested on ``rollouts`` rollouts drawn with
+    ``test_seed`` (the same start states and noise for every search: common random numbers).
+    The rates are fractions (NaN where the task has no success rate), the V's sums of costs.
+    """
+
+    search: np.ndarray  # (K,) int64
+    interaction_s: np.ndarray  # (K,) seconds
+    success_rate: np.ndarray  # (K,) NaN where the task has no success rate
+    failure_rate: np.ndarray  # (K,)
+    V_empirical: np.ndarray  # (K,)
+    V_predicted: np.ndarray  # (K,)
+    rollouts: int
+    test_seed: int
+
+    def checked(self) -> LearningCurve:
+        """This curve with int64 searches and float64 figures; ValueError unless its arrays are
+        1-d of one length (at least one entry) and its searches increase from 0 on."""
+        arrays = {name: np.asarray(getattr(self, name)) for name in CURVE_ARRAYS}
+        shapes = {array.shape for array in arrays.values()}
+        if len(shapes) != 1 or len(shape := next(iter(shapes))) != 1 or shape[0] == 0:
+            listed = ", ".join(f"{name} {array.shape}" for name, array in arrays.items())
+            raise ValueError(f"a learning curve needs 1-d arrays of one length; got {listed}")
+        search = arrays.pop("search")
+        if search.dtype.kind not in "iu" or np.any(np.diff(search) <= 0) or np.any(search < 0):
+            raise ValueError(f"the searches of a learning curve must increase from 0: {search}")
+        figures = {name: array.astype(np.float64) for name, array in arrays.items()}
+        return self._replace(
+            search=search.astype(np.int64),
+            rollouts=int(self.rollouts),
+            test_seed=int(self.test_seed),
+            **figures,
+        )
+
+    def mismatch(self, summary: dict[str, Any]) -> str | None:
+        """Why this curve does not belong to the evaluation whose table rows are ``summary`` (its
+        last search must be the tested one, tested on as many rollouts); None if it does."""
+        last = int(self.search[-1]) if len(self.search) else None
+        if last != summary.get("search"):
+            return f"ends at search {last}, the evaluation tested search {summary.get('search')}"
+        if self.rollouts != summary.get("rollouts"):
+            return (
+                f"has {self.rollouts} test rollouts per search, the evaluation "
+                f"{summary.get('rollouts')}"
+            )
+        return None
+
+    def datasets(self) -> dict[str, np.ndarray]:
+        return {name: getattr(self, name) for name in CURVE_ARRAYS}
+
+    def attributes(self) -> dict[str, Any]:
+        return {"rollouts": int(self.rollouts), "test_seed": int(self.test_seed)}
+
+    @classmethod
+    def from_stored(cls, datasets: dict, attributes: dict) -> LearningCurve:
+        """The curve from the members and attributes of its group; ValueError if one is missing
+        or they do not fit together (:meth:`checked`)."""
+        missing = [name for name in CURVE_ARRAYS if name not in datasets]
+        missing += [name for name in ("rollouts", "test_seed") if name not in attributes]
+        if missing:
+            raise ValueError(f"lacks {', '.join(missing)}")
+        return cls(
+            **{name: np.asarray(datasets[name]) for name in CURVE_ARRAYS},
+            rollouts=int(attributes["rollouts"]),
+            test_seed=int(attributes["test_seed"]),
+        ).checked()
 
 
 class Amendment(NamedTuple):

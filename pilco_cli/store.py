@@ -7,9 +7,10 @@ A run directory ``runs/<task-name>-<UTC stamp>/`` (or a path the user gives) hol
 - ``run.lock``: the write lock (an ``flock``-ed file naming the writer's pid).
 
 :class:`RunDirectory` reads and writes the typed records (rollouts, policy searches, the
-evaluation, amendments) and nothing else; how its files stay valid when a process is killed at any
-moment, and how one writer at a time is enforced, is :mod:`pilco_cli.durable`'s (every write is an
-atomic replacement of ``run.h5``; readers need no lock).
+evaluation and its learning curve, amendments) and nothing else; how its files stay valid when a
+process is killed at any moment, and how one writer at a time is enforced, is
+:mod:`pilco_cli.durable`'s (every write is an atomic replacement of ``run.h5``; readers need no
+lock).
 
 Opening a run checks all of it (:func:`pilco_cli.check.inspect`): a damaged ``run.h5`` or a
 ``task.yaml`` that is not the run's task is refused with one line, except that a resume
@@ -34,11 +35,19 @@ import h5py
 from pilco_cli import __version__
 from pilco_cli.check import RunCheck, inspect, require_run_files
 from pilco_cli.durable import TASK_FILE, TEMP_SUFFIX, RunFiles, fsync_path, write_text_durably
-from pilco_cli.h5tree import complete_children, copy_verbatim, differences, write_complete_group
+from pilco_cli.h5tree import (
+    check_tree,
+    complete_children,
+    copy_verbatim,
+    differences,
+    write_complete_group,
+)
 from pilco_cli.integrity import CHECKSUM, seal, seal_tree
 from pilco_cli.record import (
     AMENDMENTS,
+    CURVE,
     EVALUATION,
+    EVALUATION_CURVE,
     FINGERPRINT,
     LAYOUT_VERSION,
     ROLLOUTS,
@@ -46,6 +55,7 @@ from pilco_cli.record import (
     Amendment,
     EvaluationRecord,
     Experience,
+    LearningCurve,
     RolloutRecord,
     SearchRecord,
     SearchSummary,
@@ -321,10 +331,43 @@ class RunDirectory:
         """The stored evaluation; KeyError if the run has none."""
         return EvaluationRecord.from_tree(self.files.read_group(EVALUATION))
 
-    def write_evaluation(self, evaluation: EvaluationRecord) -> None:
-        """Write ``/evaluation/`` (replacing an earlier evaluation) in one atomic step."""
+    def write_evaluation(
+        self, evaluation: EvaluationRecord, curve: LearningCurve | None = None
+    ) -> None:
+        """Write ``/evaluation/`` and, if given, its learning curve ``/evaluation/curve/`` in one
+        atomic step, replacing an earlier evaluation and its curve (so that a stored curve always
+        belongs to the stored evaluation: an evaluation written without a curve drops the old one).
+
+        ValueError if the curve does not belong to the evaluation (:meth:`LearningCurve.mismatch`)
+        or its parts do not fit together.
+        """
+        tree = evaluation.tree()
+        check_tree(tree)
+        if curve is not None:
+            curve = curve.checked()
+            mismatch = curve.mismatch(evaluation.summary)
+            if mismatch:
+                raise ValueError(f"the learning curve {mismatch}")
         self._writable()
-        self.files.write_group(EVALUATION, evaluation.tree())
+
+        def write(handle: h5py.File) -> None:
+            write_complete_group(handle, EVALUATION, tree, {})
+            if curve is not None:
+                group = handle[EVALUATION]
+                write_complete_group(group, CURVE, curve.datasets(), curve.attributes())
+
+        # Repacking: the earlier evaluation, if any, with its curve is left out of the copy.
+        self.files.commit(write, replacing=EVALUATION)
+
+    def evaluation_curve(self) -> LearningCurve | None:
+        """The learning curve stored with the evaluation (``pilco evaluate --all-searches``);
+        None if the run has none."""
+        with self.snapshot():
+            if not self.files.has_group(EVALUATION_CURVE):
+                return None
+            datasets = self.files.read_group(EVALUATION_CURVE)
+            attributes = self.files.group_attributes(EVALUATION_CURVE)
+        return LearningCurve.from_stored(datasets, attributes)
 
     def amendments(self) -> list[Amendment]:
         """The recorded changes of the task file, in order."""

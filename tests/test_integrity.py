@@ -138,6 +138,7 @@ def test_check_reports_every_part_of_an_intact_run_and_changes_nothing(trained, 
         "  rollouts          3 intact (000-002)",
         "  searches          2 intact (000-001)",
         "  evaluation        intact",
+        "  learning curve    none",
         "  amendments        none",
     ]
     assert directory_state(run) == before  # no lock file, no clean-up, nothing touched
