@@ -265,27 +265,49 @@ def evaluate(
     rollouts: opt.TestRollouts = None,
     seed: opt.TestSeed = None,
     search: opt.Search = None,
+    all_searches: opt.AllSearches = False,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Test a learned policy on many rollouts (Algorithm 3).
 
-    Stores the test rollouts in the run and prints the rows of the report's tables.
+    Stores the test rollouts in the run and prints the rows of the report's tables. With
+    --all-searches, the policy of every search is tested on the same rollouts, one line per search
+    on stderr; the last search's evaluation is stored with the learning curve (evaluation/curve:
+    interaction time, success and failure rates and V per search), and --json adds the key
+    "curve". An evaluation without --all-searches replaces the stored one and drops its curve.
     """
     from rich.console import Console
 
-    from pilco_cli.evaluate import evaluate_run, json_summary
-    from pilco_cli.progress import key_value_table
+    from pilco_cli.evaluate import evaluate_all_searches, evaluate_run, json_curve, json_summary
+    from pilco_cli.progress import curve_table, key_value_table, search_evaluation_line
     from pilco_cli.report import summary_rows
 
+    if all_searches and search is not None:
+        raise PilcoUserError(
+            "--all-searches tests every search, --search one",
+            fix="pass one of --all-searches and --search",
+        )
+
+    def show_search(done: int, total: int, summary: dict) -> None:
+        typer.echo(search_evaluation_line(done, total, summary), err=True)
+
+    curve = None
     run = _open_run(run_dir, write=True)
     with run:
-        result = evaluate_run(run, rollouts=rollouts, seed=seed, search=search)
-        run.write_evaluation(result)
+        if all_searches:
+            result, curve = evaluate_all_searches(run, rollouts, seed, on_search=show_search)
+        else:
+            result = evaluate_run(run, rollouts=rollouts, seed=seed, search=search)
+        run.write_evaluation(result, curve)
     if as_json:
-        typer.echo(json.dumps(json_summary(result.summary)))
+        shown = json_summary(result.summary)
+        typer.echo(json.dumps(shown if curve is None else {**shown, "curve": json_curve(curve)}))
         return
+    console = Console()
     title = f"{run.path.name}: policy of search {result.summary['search']}"
-    Console().print(key_value_table(title, summary_rows(result.summary)))
+    console.print(key_value_table(title, summary_rows(result.summary)))
+    if curve is not None:
+        console.print(curve_table(curve))
 
 
 @app.command()
@@ -297,7 +319,8 @@ def report(
 
     PNG figures of the distance histogram, the predicted and empirical cost quantiles and the
     learning progress (Figures 3.14-3.16), and summary.md with the rows of Table 3.2, in
-    RUN_DIR/report/ or --out.
+    RUN_DIR/report/ or --out. A run evaluated with --all-searches also gets learning_curve.png
+    (success and failure rates against interaction time) and the curve's table.
     """
     from pilco_cli.report import write_report
 

@@ -29,6 +29,12 @@ Searches and rollouts are numbered as their groups in ``run.h5``: from 0 (``sear
 search 0, the first policy search). ``--json`` prints :data:`JSON_KEYS`, floats rounded to
 :data:`JSON_DIGITS` significant digits; the stored summary keeps every digit.
 
+The learning curve (:func:`evaluate_all_searches`, ``pilco evaluate --all-searches``) tests the
+policy of every search the same way, on the same test rollouts (the same seed: the same start
+states and noise for every search, common random numbers), and records per search the interaction
+time its policy learned from, the success and failure rates and V (:class:`LearningCurve`); the
+last search's evaluation is the one stored as ``/evaluation/``.
+
 An evaluation simulates all its test rollouts at once, so their number is bounded as
 ``evaluation.rollouts`` in a task file is (:mod:`pilco_cli.spec.limits`): at most
 ``MAX_TEST_ROLLOUTS``, and rollouts x steps at most ``MAX_TEST_SAMPLES`` (about 2 GB of states,
@@ -37,6 +43,7 @@ actions and costs for the unicycle). ``--rollouts`` is held to the same bounds.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import Any
 
 import numpy as np
@@ -44,7 +51,7 @@ import numpy as np
 from pilco_cli.context import LearningContext, Stream, run_context, stream_rng
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.interaction import incurred_distance_and_cost, interact, policy_controller
-from pilco_cli.record import EvaluationRecord
+from pilco_cli.record import CURVE_ARRAYS, EvaluationRecord, LearningCurve
 from pilco_cli.spec.limits import (
     LIMITS_DOC,
     MAX_TEST_ROLLOUTS,
@@ -115,6 +122,20 @@ def json_summary(summary: dict[str, Any]) -> dict[str, Any]:
         key: float(f"{value:.{JSON_DIGITS}g}") if isinstance(value, float) else value
         for key, value in ((key, summary[key]) for key in JSON_KEYS)
     }
+
+
+def json_curve(curve: LearningCurve) -> dict[str, Any]:
+    """The ``curve`` key of ``--json --all-searches``: a list per array of the curve (one entry
+    per search; floats rounded to JSON_DIGITS digits, NaN, a missing success rate, as null), and
+    its ``rollouts`` and ``test_seed``."""
+
+    def rounded(value: int | float) -> int | float | None:
+        if isinstance(value, float):
+            return None if np.isnan(value) else float(f"{value:.{JSON_DIGITS}g}")
+        return value
+
+    lists = {name: [rounded(v) for v in getattr(curve, name).tolist()] for name in CURVE_ARRAYS}
+    return {**lists, "rollouts": curve.rollouts, "test_seed": curve.test_seed}
 
 
 def learned_search(context: LearningContext, summaries: list) -> int | None:
@@ -240,3 +261,49 @@ def evaluate_run(
         predicted_cost_var=cost_var,
         summary=summary,
     )
+
+
+def learning_curve(summaries: list[dict[str, Any]], test_seed: int) -> LearningCurve:
+    """The learning curve of the evaluations whose summaries are ``summaries`` (one per search,
+    in order, all on the same ``test_seed``'s rollouts): a missing success rate becomes NaN."""
+
+    def column(key: str) -> np.ndarray:
+        values = [np.nan if summary[key] is None else summary[key] for summary in summaries]
+        return np.asarray(values, dtype=np.float64)
+
+    return LearningCurve(
+        search=np.asarray([summary["search"] for summary in summaries], dtype=np.int64),
+        interaction_s=column("interaction_time_s"),
+        success_rate=column("success_rate"),
+        failure_rate=column("failure_rate"),
+        V_empirical=column("V_empirical"),
+        V_predicted=column("V_predicted"),
+        rollouts=int(summaries[-1]["rollouts"]),
+        test_seed=int(test_seed),
+    ).checked()
+
+
+def evaluate_all_searches(
+    run: RunDirectory,
+    rollouts: int | None = None,
+    seed: int | None = None,
+    on_search: Callable[[int, int, dict[str, Any]], None] | None = None,
+) -> tuple[EvaluationRecord, LearningCurve]:
+    """Algorithm 3 for the policy of every completed search, each on the same ``rollouts`` test
+    rollouts (default: the task's) drawn with ``seed`` (default: the run's): the last search's
+    evaluation, exactly as :func:`evaluate_run` of that search gives it, and the learning curve.
+
+    ``on_search(done, total, summary)`` is called after each search with the count of searches
+    evaluated so far, their total and the evaluation's summary (the table rows).
+    """
+    searches = run.search_indices()
+    if not searches:
+        _search_index(run, None)  # refuses a run without a completed search
+    test_seed = int(run.attributes()["seed"]) if seed is None else int(seed)
+    summaries = []
+    for done, index in enumerate(searches, start=1):
+        evaluation = evaluate_run(run, rollouts=rollouts, seed=test_seed, search=index)
+        summaries.append(evaluation.summary)
+        if on_search is not None:
+            on_search(done, len(searches), evaluation.summary)
+    return evaluation, learning_curve(summaries, test_seed)

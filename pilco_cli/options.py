@@ -10,7 +10,8 @@ what to pass instead), raised by the option's callback before the command starts
 - ``simulate --rollouts``: 1..MAX_TRIALS (as ``random_rollouts.count``);
 - ``evaluate --rollouts``: checked by :func:`pilco_cli.evaluate.rollout_count`, which knows the
   evaluation's steps (1..MAX_TEST_ROLLOUTS and at most MAX_TEST_SAMPLES steps in all);
-- ``evaluate --search``: an existing search, checked by :mod:`pilco_cli.evaluate`.
+- ``evaluate --search``: an existing search, checked by :mod:`pilco_cli.evaluate` (not with
+  ``--all-searches``, which tests every search).
 
 The limits are read when an option is given, not when this module is imported: importing
 ``pilco_cli.spec`` loads pydantic, and ``pilco --help`` stays instant without it. The help texts
@@ -98,6 +99,14 @@ Search = Annotated[
         "--search",
         metavar="N",
         help="Policy search to test, numbered from 0 as searches/NNN (default: the last).",
+    ),
+]
+AllSearches = Annotated[
+    bool,
+    typer.Option(
+        "--all-searches",
+        help="Test the policy of every search on the same rollouts (same seed) and store the "
+        "learning curve with the last search's evaluation (not with --search).",
     ),
 ]
 ReportDir = Annotated[

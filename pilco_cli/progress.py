@@ -6,6 +6,8 @@ training-set size, GP fit time, the policy optimiser's iterations and objective,
 the incurred cost of the new trial and the horizon, and a row per completed search. Elsewhere (a
 log file, a pipe, a cluster job) :class:`TrainLog` prints one plain line per event as it happens,
 flushed at once, and the same table at the end; :func:`train_progress` chooses between them.
+``pilco evaluate --all-searches`` prints one line per search tested
+(:func:`search_evaluation_line`) and the learning curve (:func:`curve_table`).
 
 Searches and rollouts are numbered as their groups in ``run.h5`` are: from 0, search 0 being the
 first policy search (``searches/000``) and rollout 0 the first random rollout (``rollouts/000``).
@@ -14,6 +16,7 @@ Every table here fits 80 columns without breaking a name or a number.
 
 from __future__ import annotations
 
+import math
 import time
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
@@ -24,7 +27,10 @@ from rich.live import Live
 from rich.table import Table
 from rich.text import Text
 
+from pilco_cli.record import CURVE_ARRAYS
+
 if TYPE_CHECKING:
+    from pilco_cli.record import LearningCurve
     from pilco_cli.spec import Task
     from pilco_cli.store import RunDirectory
 
@@ -78,6 +84,45 @@ def key_value_table(title: str, rows: list[tuple[str, str]]) -> Table:
     table.add_column("value", justify="right", overflow="fold")
     for name, value in rows:
         table.add_row(name, value)
+    return table
+
+
+def search_evaluation_line(done: int, total: int, summary: dict[str, Any]) -> str:
+    """One line on the test of one search's policy (``pilco evaluate --all-searches``): which
+    search, how many of all, its success and failure rates, V empirical and the interaction time
+    the policy learned from."""
+    success = summary["success_rate"]
+    return (
+        f"search {summary['search']} ({done} of {total}): success "
+        f"{'n/a' if success is None else f'{100 * success:.1f} %'}, failure "
+        f"{100 * summary['failure_rate']:.1f} %, V empirical {summary['V_empirical']:.3f}, "
+        f"learned from {summary['interaction_time_s']:.1f} s of interaction"
+    )
+
+
+CURVE_COLUMNS = ("search", "interaction (s)", "success", "failure", "V empirical", "V predicted")
+
+
+def curve_table(curve: LearningCurve) -> Table:
+    """The learning curve, one row per search: the interaction time its policy learned from, the
+    success and failure rates (percent) and V, empirical and predicted (fits 80 columns)."""
+
+    def percent(rate: float) -> str:
+        return "n/a" if math.isnan(rate) else f"{100 * rate:.1f} %"
+
+    table = Table(title=f"Learning curve: every search on {curve.rollouts} test rollouts")
+    for header in CURVE_COLUMNS:
+        table.add_column(header, justify="right", no_wrap=True)
+    for row in zip(*(getattr(curve, name).tolist() for name in CURVE_ARRAYS), strict=True):
+        search, interaction, success, failure, v_empirical, v_predicted = row
+        table.add_row(
+            str(search),
+            f"{interaction:.1f}",
+            percent(success),
+            percent(failure),
+            f"{v_empirical:.3f}",
+            f"{v_predicted:.3f}",
+        )
     return table
 
 
