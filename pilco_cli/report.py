@@ -7,7 +7,14 @@
   footnote 23) against those of the empirical immediate cost;
 - ``learning_progress.png`` (Fig. 3.16): for every policy search, the predicted cost (mean and
   95 % error bars) and the cost incurred by the trial that applied the policy;
-- ``summary.md``: the table of Table 3.2 and the per-search figures.
+- ``learning_curve.png``, only for a run evaluated with ``--all-searches`` (it has a learning
+  curve): the success and failure rates (percent) of every search's policy against the
+  interaction time it learned from, one marker per search, with the "learned after" point marked;
+- ``summary.md``: the table of Table 3.2, the per-search figures and the learning curve's table.
+
+The learning curve is drawn from arrays by :func:`draw_rate_curves` on axes styled by
+:func:`style_rate_axes`, with :func:`mark_learned_after`; a figure over several runs can draw its
+own curves (a median and a band) with the same axes and marker.
 
 Searches and rollouts are numbered as their groups in ``run.h5``: from 0, search 0 being the
 first policy search (``searches/000``).
@@ -18,12 +25,15 @@ from __future__ import annotations
 import math
 import os
 from pathlib import Path
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.store import RunDirectory
+
+if TYPE_CHECKING:
+    from pilco_cli.record import LearningCurve
 
 ALPHA = 0.1
 _BIN_COLOURS = ("black", "tab:red", "gold", "0.6", "0.8", "0.9")
@@ -170,6 +180,93 @@ def plot_learning_progress(searches: list[dict[str, Any]], dt: float, path: Path
     plt.close(fig)
 
 
+SUCCESS_COLOUR = "tab:green"
+FAILURE_COLOUR = "tab:red"
+
+
+def style_rate_axes(ax: Any, title: str) -> None:
+    """Axes for rates of test rollouts: interaction time (s) against percent, 0-100 %."""
+    ax.set_xlabel("interaction time the policy learned from (s)")
+    ax.set_ylabel("test rollouts (%)")
+    ax.set_ylim(-3, 103)
+    ax.set_title(title)
+    ax.grid(True, color="0.9", lw=0.6)
+
+
+def draw_rate_curves(
+    ax: Any,
+    interaction_s: np.ndarray,
+    success_rate: np.ndarray,
+    failure_rate: np.ndarray,
+    label_suffix: str = "",
+) -> None:
+    """Success and failure rates (fractions; a success rate of NaN everywhere is not drawn) in
+    percent against the interaction time, one marker per search joined by lines."""
+    x = np.asarray(interaction_s, dtype=float)
+    success = np.asarray(success_rate, dtype=float)
+    if not np.all(np.isnan(success)):
+        ax.plot(
+            x,
+            100 * success,
+            marker="o",
+            color=SUCCESS_COLOUR,
+            label=f"success rate{label_suffix}",
+        )
+    ax.plot(
+        x,
+        100 * np.asarray(failure_rate, dtype=float),
+        marker="s",
+        color=FAILURE_COLOUR,
+        label=f"failure rate{label_suffix}",
+    )
+
+
+def mark_learned_after(ax: Any, learned_after_s: float | None, label: str | None = None) -> None:
+    """A labelled vertical line at the interaction time the task was learned after (the report's
+    "learned after": negligible error bars from then on); nothing if it was not learned."""
+    if learned_after_s is None:
+        return
+    text = label if label is not None else f"learned after {learned_after_s:.1f} s"
+    ax.axvline(learned_after_s, color="0.3", ls="--", lw=1.0, label=text)
+
+
+def plot_learning_curve(curve: LearningCurve, learned_after_s: float | None, path: Path) -> None:
+    """The learning curve of one run: each search's policy's success and failure rates on the
+    curve's test rollouts against the interaction time it learned from, "learned after" marked."""
+    plt = _pyplot()
+    fig, ax = plt.subplots(figsize=(7.5, 4.2))
+    draw_rate_curves(ax, curve.interaction_s, curve.success_rate, curve.failure_rate)
+    mark_learned_after(ax, learned_after_s)
+    style_rate_axes(ax, f"Learning curve: every search's policy on {curve.rollouts} test rollouts")
+    ax.legend(loc="center left", bbox_to_anchor=(1.01, 0.5), frameon=False)
+    fig.tight_layout()
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+
+
+def curve_rows(curve: LearningCurve) -> list[str]:
+    """The learning curve as a markdown table, one row per search."""
+    rows = [
+        "| search | interaction (s) | success rate | failure rate | V empirical | V predicted |",
+        "| --- | --- | --- | --- | --- | --- |",
+    ]
+    for search, seconds, success, failure, empirical, predicted in zip(
+        curve.search.tolist(),
+        curve.interaction_s.tolist(),
+        curve.success_rate.tolist(),
+        curve.failure_rate.tolist(),
+        curve.V_empirical.tolist(),
+        curve.V_predicted.tolist(),
+        strict=True,
+    ):
+        success_text = "n/a" if math.isnan(success) else _format(success, percent=True)
+        rows.append(
+            f"| {search} | {seconds:.1f} | {success_text} | {_format(failure, percent=True)} "
+            f"| {empirical:.3f} | {predicted:.3f} |"
+        )
+    return rows
+
+
 def _format(value: Any, unit: str = "", percent: bool = False) -> str:
     if value is None or value == "":
         return "n/a"
@@ -256,7 +353,9 @@ def _write_report(run: RunDirectory, out: Path) -> list[Path]:
 
     context = run_context(run)
     task = context.task
-    evaluation = run.evaluation()
+    with run.snapshot():  # the curve that belongs to this evaluation
+        evaluation = run.evaluation()
+        curve = run.evaluation_curve()
     summary = evaluation.summary
     written = []
 
@@ -330,6 +429,21 @@ def _write_report(run: RunDirectory, out: Path) -> list[Path]:
         "![learning progress](learning_progress.png)",
         "",
     ]
+    if curve is not None:
+        path = out / "learning_curve.png"
+        plot_learning_curve(curve, summary.get("learned_after_s"), path)
+        written.append(path)
+        lines += [
+            "## Learning curve",
+            "",
+            f"The policy of every search, tested on the same {curve.rollouts} rollouts "
+            f"(test seed {curve.test_seed}); interaction: the time its policy learned from.",
+            "",
+            *curve_rows(curve),
+            "",
+            "![learning curve](learning_curve.png)",
+            "",
+        ]
     path = out / "summary.md"
     path.write_text("\n".join(lines))
     written.append(path)
