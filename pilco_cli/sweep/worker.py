@@ -213,10 +213,14 @@ def execute_run(order: RunOrder) -> dict[str, Any]:
             if run.evaluation_curve() is None:
                 status.stage("evaluating")
 
-                def evaluated(search: int, summary: dict[str, Any]) -> None:
+                def evaluated(done: int, total: int, summary: dict[str, Any]) -> None:
                     if Path(order.stop_file).exists():
                         raise KeyboardInterrupt
-                    print(f"evaluated search {search}", file=log_file, flush=True)
+                    print(
+                        f"evaluated the policy of search {summary['search']} ({done} of {total})",
+                        file=log_file,
+                        flush=True,
+                    )
 
                 try:
                     result, curve = evaluate_all_searches(
