@@ -170,6 +170,7 @@ def run_sweep(
         _print_outcome(manifest, console, errors, command)
         return _exit_code(manifest)
 
+    began = time.time()
     ray = _init_ray(address)
     cpus = manifest.cpus_per_run
     concurrency = max(1, int(ray.cluster_resources().get("CPU", 1)) // cpus)
@@ -224,6 +225,7 @@ def run_sweep(
             display.update(statuses)
         display.final({key: read_status(path) for key, path in status_file.items()})
     stop_path.unlink(missing_ok=True)
+    manifest.wall_s += time.time() - began
     write_manifest(sweep_dir, manifest)
     if stopping_since is not None:
         errors.print(

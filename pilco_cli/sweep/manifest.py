@@ -71,6 +71,7 @@ class Manifest:
     curve_rollouts: int | None
     variants: list[dict[str, Any]]
     runs: list[RunEntry] = field(default_factory=list)
+    wall_s: float = 0.0
     format: int = FORMAT
     updated: str = ""
 

@@ -180,6 +180,22 @@ def plot_learning_curves(by_variant: dict[str, list[dict[str, Any]]], path: Path
     plt.close(fig)
 
 
+def machine_line(manifest: Manifest) -> str:
+    """Where the numbers come from: the CPUs, the load when written, the sweep's wall time."""
+    import os
+    import platform
+
+    from pilco_cli.store import usable_cpus
+
+    load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
+    hours = manifest.wall_s / 3600
+    return (
+        f"Machine: {usable_cpus()} CPUs ({platform.machine()}), load average {load:.2f} when "
+        f"written; {manifest.cpus_per_run} CPU(s) per run; the sweep's wall time "
+        f"{hours:.2f} h (summed over its drivers). Training wall times are each run's own clock."
+    )
+
+
 def write_sweep_report(sweep_dir: Path, out: Path) -> list[Path]:
     """Write ``summary.md``, ``summary.json`` and ``learning_curves.png`` of the sweep in
     ``sweep_dir`` into the existing directory ``out``; returns the paths written."""
@@ -192,6 +208,8 @@ def write_sweep_report(sweep_dir: Path, out: Path) -> list[Path]:
         "task": manifest.task_name,
         "set": manifest.set,
         "grid": manifest.grid,
+        "machine": machine_line(manifest),
+        "sweep_wall_s": manifest.wall_s,
         "reproduces": task.reproduces,
         "report_row": table,
         "variants": {},
@@ -201,7 +219,7 @@ def write_sweep_report(sweep_dir: Path, out: Path) -> list[Path]:
             if e.state != COMPLETE
         ],
     }
-    lines = [f"# Sweep of {manifest.task_name}", ""]
+    lines = [f"# Sweep of {manifest.task_name}", "", machine_line(manifest), ""]
     settings = ", ".join(f"`{k}={json.dumps(v)}`" for k, v in manifest.set.items()) or "none"
     lines += [f"Task file `{manifest.task_file}`; settings of every variant: {settings}.", ""]
     lines += [
