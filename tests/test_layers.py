@@ -50,7 +50,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pilco_cli.interaction",),  # controllers applied to the system, the incurred cost
     ("pilco_cli.learn",),  # Algorithm 2 and the policy search
     ("pilco_cli.evaluate",),  # Algorithm 3
-    ("pilco_cli.report",),  # figures and the summary
+    ("pilco_cli.report", "pilco_cli.animate"),  # figures, the summary, the animated rollouts
     ("pilco_cli.progress",),  # live display and tables
     ("pilco_cli.cli", "pilco_cli.options"),  # the command line and its options
 )
