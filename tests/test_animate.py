@@ -260,3 +260,12 @@ def test_unevaluated_run_is_one_line_user_error(evaluated: tuple[Path, Path], tm
         write_animation(run, tmp_path / "animation.gif")
     assert "\n" not in str(error.value) and "has not been evaluated" in str(error.value)
     assert "pilco evaluate" in str(error.value) and not (tmp_path / "animation.gif").exists()
+
+
+def test_report_animate_writes_the_gif_beside_the_figures(evaluated, tmp_path, capsys) -> None:
+    out = tmp_path / "report"
+    assert main(["report", str(evaluated[0]), "--out", str(out), "--animate"]) == 0
+    printed = capsys.readouterr().out.split()
+    assert str(out / "animation.gif") in printed and str(out / "summary.md") in printed
+    count, distinct, _ = _gif_frames(out / "animation.gif")
+    assert count == 13 and distinct > 0
