@@ -36,9 +36,21 @@ ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
 from test_learn import _cheap_task, _learning_content  # noqa: E402
 
-GRID = "optimizer.policy_iterations=4,6,-1"
-GOOD = ("optimizer.policy_iterations=4", "optimizer.policy_iterations=6")
+GRID = "optimizer.policy_iterations=2,3,-1"
+GOOD = ("optimizer.policy_iterations=2", "optimizer.policy_iterations=3")
 BAD = "optimizer.policy_iterations=-1"
+
+
+def _cheapest_task(path: Path) -> Path:
+    """Two policy searches of a linear policy over 3 steps: each run costs mostly compilation."""
+    return _cheap_task(
+        path,
+        searches=2,
+        horizon={"initial": 0.3, "max": 0.3},
+        policy={"kind": "linear"},
+        random_rollouts={"count": 1, "duration": 0.3},
+        optimizer={"gp_iterations": 5, "policy_iterations": 2, "policy_restarts": 0},
+    )
 
 
 # ---- plans: seeds, settings, variants (no Ray) -------------------------------------------------
@@ -119,7 +131,7 @@ def swept(tmp_path_factory):
     import ray
 
     base = tmp_path_factory.mktemp("sweep")
-    task = _cheap_task(base / "task.yaml")
+    task = _cheapest_task(base / "task.yaml")
     ray.init(num_cpus=2, include_dashboard=False, log_to_driver=False)
     try:
         code = main(_sweep_arguments(task, base / "sweep"))
@@ -183,7 +195,7 @@ def test_complete_sweep_rerun_skips_its_runs(swept, capsys) -> None:
     assert main(_sweep_arguments(task, base / "sweep")) == 1
     assert time.perf_counter() - began < 10
     assert "4 of 6 runs complete" in capsys.readouterr().out
-    other = _sweep_arguments(task, base / "sweep", grid="optimizer.policy_iterations=5")
+    other = _sweep_arguments(task, base / "sweep", grid="optimizer.policy_iterations=4")
     assert main(other) == 2
     assert "another sweep" in capsys.readouterr().err
 
@@ -196,7 +208,7 @@ def _one_cpu() -> None:
 def test_sweep_run_is_the_run_of_pilco_train_and_evaluate(swept) -> None:
     base, task, _ = swept
     data = yaml.safe_load(task.read_text())
-    data["optimizer"]["policy_iterations"] = 6
+    data["optimizer"]["policy_iterations"] = 3
     variant_task = base / "variant.yaml"
     variant_task.write_text(yaml.safe_dump(data, sort_keys=False))
     alone = base / "alone"
@@ -254,7 +266,7 @@ def _wait_for_search(sweep: Path, done: int, limit_s: float = 240.0) -> None:
 def test_ctrl_c_then_sigkill_of_the_driver_then_the_same_command_resumes(swept, tmp_path) -> None:
     base, task, _ = swept
     out = tmp_path / "again"
-    arguments = _sweep_arguments(task, out, seeds="0", grid="optimizer.policy_iterations=4")
+    arguments = _sweep_arguments(task, out, seeds="0", grid="optimizer.policy_iterations=2")
     driver = _start_driver(arguments, tmp_path / "first.log")
     _wait_for_search(out, 0)
     time.sleep(2)
