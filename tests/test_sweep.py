@@ -16,6 +16,7 @@ import signal
 import subprocess
 import sys
 import time
+import warnings
 from pathlib import Path
 
 import numpy as np
@@ -103,6 +104,10 @@ def test_statistics_and_step_curves() -> None:
     stats = statistics(values)
     assert stats["median"] == pytest.approx(np.median([0.2, 0.9, 0.5, np.inf]))
     assert stats["min"] == 0.2 and stats["max"] == "never" and stats["n"] == 4
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        never = statistics([None, None, 3.0])
+    assert never["median"] == never["q75"] == never["max"] == "never" and never["min"] == 3.0
     table = step_curves(
         [(np.array([1.0, 3.0]), np.array([0.1, 0.7])), (np.array([2.0]), np.array([0.5]))],
         np.array([0.5, 1.0, 2.0, 3.0, 9.0]),

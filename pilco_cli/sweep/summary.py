@@ -54,7 +54,9 @@ def statistics(values: list[float | None]) -> dict[str, Any]:
     numbers = numbers[~np.isnan(numbers)]
     if numbers.size == 0:
         return {"n": 0, "median": None, "q25": None, "q75": None, "min": None, "max": None}
-    q25, median, q75 = np.quantile(numbers, [0.25, 0.5, 0.75], method="linear")
+    with np.errstate(invalid="ignore"):  # interpolating between two infs gives nan: never
+        quantiles = np.quantile(numbers, [0.25, 0.5, 0.75], method="linear")
+    q25, median, q75 = np.where(np.isnan(quantiles), math.inf, quantiles)
     return {
         "n": int(numbers.size),
         "median": _finite(median),
