@@ -304,7 +304,7 @@ def evaluate(
 def report(
     run_dir: Annotated[
         Path,
-        typer.Argument(metavar="RUN_DIR|SWEEP_DIR", help="An evaluated run, or a sweep directory."),
+        typer.Argument(metavar="RUN_DIR|SWEEP_DIR", help="A run or a sweep directory."),
     ],
     out: opt.ReportDir = None,
     animate: Annotated[

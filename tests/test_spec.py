@@ -116,7 +116,11 @@ def test_table_values_of_the_variants_and_the_unicycle() -> None:
         for key, value in first_order.model_dump().items()
         if zero_order.model_dump()[key] != value
     }
-    assert differences == {"name", "control"}  # "the same parameter setup" (section 3.7.1)
+    assert differences == {
+        "name",
+        "control",
+        "reproduces",
+    }  # "the same parameter setup" (section 3.7.1)
 
     two = load_task(ROOT / "tasks" / "pendubot-two-actuators.yaml")
     assert two.system.actuated == "both" and two.system.action_dim == 2
@@ -134,7 +138,11 @@ def test_table_values_of_the_variants_and_the_unicycle() -> None:
         name for name in layout.state_names if name not in ("x", "y")
     )
     shipped, variant = unicycle.model_dump(), full.model_dump()
-    assert {key for key in shipped if shipped[key] != variant[key]} == {"name", "model"}
+    assert {key for key in shipped if shipped[key] != variant[key]} == {
+        "name",
+        "model",
+        "reproduces",
+    }
     assert {key for key in shipped["model"] if shipped["model"][key] != variant["model"][key]} == {
         "learned_state"
     }

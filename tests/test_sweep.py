@@ -287,8 +287,13 @@ def test_ctrl_c_then_sigkill_of_the_driver_then_the_same_command_resumes(swept, 
     os.killpg(driver.pid, signal.SIGKILL)
     driver.wait(timeout=60)
     time.sleep(1)
+    killed = json.loads(next((out / "status").glob("*.json")).read_text())
+    wall_before = read_manifest(out).wall_s
 
     assert main(arguments) == 0
+    manifest = read_manifest(out)
+    assert manifest.runs[0].result["train_wall_s"] >= killed["training_s"] > 0
+    assert manifest.wall_s > wall_before > 0
     resumed = out / GOOD[0] / "seed-0"
     uninterrupted = base / "sweep" / GOOD[0] / "seed-0"
     ours, theirs = _learning_content(resumed), _learning_content(uninterrupted)

@@ -56,6 +56,7 @@ LOGS = "logs"
 STATUS = "status"
 POLL_S = 0.5
 STOP_PATIENCE_S = 300.0  # the longest a stop waits for running runs to store their step
+MANIFEST_REFRESH_S = 60.0  # the longest the manifest's wall time lags behind the clock
 EXIT_OK, EXIT_FAILED, EXIT_INTERRUPTED = 0, 1, 130
 
 
@@ -163,14 +164,17 @@ def run_sweep(
     stop_path = sweep_dir / STOP_FILE
     stop_path.unlink(missing_ok=True)
     todo = [e for e in manifest.runs if e.state != COMPLETE and e.variant in tasks]
+    status_file = {e.key: sweep_dir / STATUS / f"{e.variant}--seed-{e.seed}.json" for e in todo}
     for entry in todo:
+        if entry.state == RUNNING:  # its driver was killed: keep the training clock it reached
+            _keep_lost_training_time(entry, read_status(status_file[entry.key]))
         entry.state, entry.error = PENDING, None
     write_manifest(sweep_dir, manifest)
     if not todo:
         _print_outcome(manifest, console, errors, command)
         return _exit_code(manifest)
 
-    began = time.time()
+    began, wall_before = time.time(), manifest.wall_s
     ray = _init_ray(address)
     cpus = manifest.cpus_per_run
     concurrency = max(1, int(ray.cluster_resources().get("CPU", 1)) // cpus)
@@ -179,7 +183,6 @@ def run_sweep(
         max_retries=0,
         runtime_env={"env_vars": _thread_variables(cpus)},
     )
-    status_file = {e.key: sweep_dir / STATUS / f"{e.variant}--seed-{e.seed}.json" for e in todo}
     for path in status_file.values():
         path.unlink(missing_ok=True)
     refs: dict[Any, RunEntry] = {}
@@ -196,6 +199,7 @@ def run_sweep(
         )
         refs[remote.remote(order)] = entry
     stopping_since: float | None = None
+    last_written = time.time()
     display = SweepDisplay(manifest, console, concurrency)
     with display:
         while refs:
@@ -220,12 +224,15 @@ def run_sweep(
                     entry.state = RUNNING
                     entry.attempts += 1
                     changed = True
-            if changed:
+            # The wall time is kept current: a driver killed outright loses at most a minute.
+            if changed or time.time() - last_written > MANIFEST_REFRESH_S:
+                manifest.wall_s = wall_before + time.time() - began
                 write_manifest(sweep_dir, manifest)
+                last_written = time.time()
             display.update(statuses)
         display.final({key: read_status(path) for key, path in status_file.items()})
     stop_path.unlink(missing_ok=True)
-    manifest.wall_s += time.time() - began
+    manifest.wall_s = wall_before + time.time() - began
     write_manifest(sweep_dir, manifest)
     if stopping_since is not None:
         errors.print(
@@ -236,6 +243,14 @@ def run_sweep(
         return EXIT_INTERRUPTED
     _print_outcome(manifest, console, errors, command)
     return _exit_code(manifest)
+
+
+def _keep_lost_training_time(entry: RunEntry, status: dict[str, Any] | None) -> None:
+    """Add the training time of an attempt whose driver died to the entry's training wall time."""
+    lost = (status or {}).get("training_s")
+    if lost:
+        earlier = float((entry.result or {}).get("train_wall_s", 0.0))
+        entry.result = {**(entry.result or {}), "train_wall_s": earlier + float(lost)}
 
 
 def _record(ray: Any, ref: Any, entry: RunEntry, sweep_dir: Path) -> None:

@@ -107,6 +107,12 @@ class RunStatus:
             "pid": os.getpid(),
         }
         self.written = 0.0
+        self.training_since: float | None = None
+
+    def training(self, running: bool) -> None:
+        """Start or stop the training clock, which the status file carries as ``training_s``."""
+        self.write(force=True)
+        self.training_since = time.time() if running else None
 
     def preload(self, run: Any) -> None:
         summaries = run.search_summaries()
@@ -123,6 +129,8 @@ class RunStatus:
         now = time.time()
         if force or now - self.written >= STATUS_EVERY_S:
             self.state["updated"] = now
+            if self.training_since is not None:
+                self.state["training_s"] = now - self.training_since
             _write_json(self.status_path, self.state)
             self.written = now
 
@@ -202,12 +210,15 @@ def execute_run(order: RunOrder) -> dict[str, Any]:
             status = RunStatus(order, log, context.task.policy_searches)
             status.preload(run)
             began = time.perf_counter()
+            status.training(True)
             try:
                 with log:
                     train(context, run, on_event=status)
             except KeyboardInterrupt:
                 status.stage("interrupted")
                 return {"state": "interrupted", "train_wall_s": time.perf_counter() - began}
+            finally:
+                status.training(False)
             train_seconds = time.perf_counter() - began
             began = time.perf_counter()
             if run.evaluation_curve() is None:
