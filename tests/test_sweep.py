@@ -124,6 +124,32 @@ def test_every_variant_invalid_is_bad_input(tmp_path: Path, capsys) -> None:
     assert not (tmp_path / "x").exists()
 
 
+CLAIMS = """
+import json, os, sys
+from pathlib import Path
+from pilco_cli.sweep.worker import claim_cpus
+available = sorted(os.sched_getaffinity(0))
+claims = []
+for _ in range(2 * len(available) + 1):
+    claims.append(claim_cpus(1, Path(sys.argv[1])))
+    os.sched_setaffinity(0, available)
+print(json.dumps([available, claims]))
+"""
+
+
+def test_runs_beyond_the_cpus_share_them_evenly(tmp_path: Path) -> None:
+    out = subprocess.run(
+        [sys.executable, "-c", CLAIMS, str(tmp_path)],
+        env={**os.environ, "PYTHONPATH": str(ROOT)},
+        capture_output=True,
+        text=True,
+        check=True,
+    ).stdout
+    available, claims = json.loads(out)
+    expected = [[cpu] for cpu in available] * 2 + [[available[0]]]
+    assert claims == expected
+
+
 # ---- a real sweep on a local Ray cluster -------------------------------------------------------
 
 

@@ -5,7 +5,8 @@ a fresh process pinned to ``cpus`` CPUs, so that its run directory is the one th
 on that CPU count:
 
 - the process first claims ``cpus`` of the CPUs it may use, each held by an ``flock`` on
-  ``<tmp>/pilco-cpu-slots/cpuK`` until the process ends, and restricts itself to them
+  ``<tmp>/pilco-cpu-slots/cpuK`` (``cpuK.1``, ... where other runs hold a CPU already: the runs
+  share the CPUs evenly) until the process ends, and restricts itself to them
   (``sched_setaffinity``) before JAX is imported, so that XLA sizes its thread pool by them and
   two runs at once on a 2-core machine get a core each. OpenBLAS keeps one thread, as the CLI
   sets it (``pilco_cli/cli.py``); the driver passes the thread variables to the worker;
@@ -33,6 +34,7 @@ from pathlib import Path
 from typing import Any, TextIO
 
 CPU_SLOTS = Path(tempfile.gettempdir()) / "pilco-cpu-slots"
+MAX_SHARING = 64  # slots per CPU: beyond this many runs on one CPU, the last ones pick freely
 STATUS_EVERY_S = 1.0
 _claimed: list[TextIO] = []  # the slot files this process holds until it ends
 
@@ -52,26 +54,35 @@ class RunOrder:
 
 
 def claim_cpus(count: int, slots: Path = CPU_SLOTS) -> list[int]:
-    """Restrict this process to ``count`` CPUs that no other sweep run on this machine holds
-    (module docstring); falls back to shared CPUs when too few are free. Returns the CPUs."""
+    """Restrict this process to ``count`` CPUs that as few other sweep runs on this machine hold
+    as possible (module docstring). Returns the CPUs.
+
+    Each CPU has a ladder of slots ``cpuK``, ``cpuK.1``, ``cpuK.2``, ...; a process takes the
+    lowest free slot of a CPU, and the CPUs whose free slot is lowest first. With more runs than
+    CPUs (two sweeps at once, say) the runs share the CPUs evenly instead of piling onto one.
+    """
     available = sorted(os.sched_getaffinity(0))
     count = max(1, min(count, len(available)))
     slots.mkdir(parents=True, exist_ok=True)
     chosen: list[int] = []
-    for cpu in available:
-        if len(chosen) == count:
-            break
-        handle = open(slots / f"cpu{cpu}", "a+", encoding="utf-8")  # held until the process ends
-        try:
-            fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except BlockingIOError:
-            handle.close()
-            continue
-        _claimed.append(handle)
-        chosen.append(cpu)
+    for level in range(MAX_SHARING):
+        for cpu in available:
+            if len(chosen) == count:
+                break
+            if cpu in chosen:
+                continue
+            name = f"cpu{cpu}" if level == 0 else f"cpu{cpu}.{level}"
+            handle = open(slots / name, "a+", encoding="utf-8")  # held until the process ends
+            try:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                handle.close()
+                continue
+            _claimed.append(handle)
+            chosen.append(cpu)
     chosen += [cpu for cpu in available if cpu not in chosen][: count - len(chosen)]
     os.sched_setaffinity(0, chosen)
-    return chosen
+    return sorted(chosen)
 
 
 def _write_json(path: Path, data: dict[str, Any]) -> None:
