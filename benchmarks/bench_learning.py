@@ -7,8 +7,10 @@
 A thin layer over the command line, so that a benchmark is exactly what a user's sweep is:
 
 1. `pilco sweep TASK --seeds ... [--set ...] [--grid ...] --out benchmarks/scratch/sweeps/NAME`
-   (git-ignored run directories; the same command again resumes an unfinished sweep, also in a
-   later working session);
+   (git-ignored run directories; the same command again resumes an unfinished sweep). With
+   `--keep-runs` the sweep lives in `benchmarks/results/NAME/sweep/` instead, to be committed
+   with the results (its status files, stop file and locks are git-ignored): a sweep that
+   outlasts a working session is resumed from a fresh clone by the same command;
 2. `pilco report` of the sweep into `benchmarks/results/NAME/`: `summary.md`, `summary.json`
    (median, interquartile range, minimum and maximum over seeds, the report's row beside ours)
    and `learning_curves.png`;
@@ -52,11 +54,18 @@ def main() -> None:
     parser.add_argument(
         "--report-only", action="store_true", help="only write the report of the sweep as it is"
     )
+    parser.add_argument(
+        "--keep-runs",
+        action="store_true",
+        help="keep the sweep's run directories under benchmarks/results/NAME/sweep/ (committed: "
+        "a sweep longer than a working session goes on in the next one; about 1 MB per "
+        "cart-pole run) instead of the git-ignored benchmarks/scratch/sweeps/NAME/",
+    )
     args = parser.parse_args()
     from pilco_cli.spec import load_task
 
     name = args.name or load_task(args.task).name
-    sweep_dir = SWEEPS / name
+    sweep_dir = RESULTS / name / "sweep" if args.keep_runs else SWEEPS / name
     if not args.report_only:
         command = [
             "sweep",

@@ -231,8 +231,11 @@ def test_complete_sweep_rerun_skips_its_runs(swept, capsys) -> None:
     assert "another sweep" in capsys.readouterr().err
 
 
-def _one_cpu() -> None:
-    os.sched_setaffinity(0, {sorted(os.sched_getaffinity(0))[0]})
+# Pins itself to one CPU, then becomes the command line (no preexec_fn: this process runs JAX).
+ON_ONE_CPU = (
+    "import os, sys; os.sched_setaffinity(0, {min(os.sched_getaffinity(0))}); "
+    "os.execv(sys.executable, [sys.executable, '-m', 'pilco_cli.cli', *sys.argv[1:]])"
+)
 
 
 @pytest.mark.slow
@@ -249,10 +252,9 @@ def test_sweep_run_is_the_run_of_pilco_train_and_evaluate(swept) -> None:
         ["evaluate", str(alone), "--all-searches"],
     ):
         subprocess.run(
-            [sys.executable, "-m", "pilco_cli.cli", *arguments],
+            [sys.executable, "-c", ON_ONE_CPU, *arguments],
             check=True,
             env=environment,
-            preexec_fn=_one_cpu,
             capture_output=True,
         )
     swept_run = base / "sweep" / GOOD[1] / "seed-1"
