@@ -19,6 +19,7 @@ of the terminal. A command's first sentence is its line in ``pilco --help``: kee
 
 from __future__ import annotations
 
+import importlib.util
 import json
 import os
 import sys
@@ -382,6 +383,11 @@ def sweep(
     from pilco_cli.sweep.execute import install_stop_handler, plan_manifest, run_sweep
     from pilco_cli.sweep.plan import parse_grid, parse_seeds, parse_settings, resolve_variants
 
+    if importlib.util.find_spec("ray") is None:
+        raise PilcoUserError(
+            "pilco sweep runs its runs as Ray tasks, and Ray is not installed",
+            fix="pip install 'pilco[sweep]' (or pip install 'ray>=2.40')",
+        )
     seed_list = parse_seeds(seeds)
     fixed = parse_settings(settings or [])
     swept = parse_grid(grid or [])

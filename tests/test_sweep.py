@@ -116,6 +116,20 @@ def test_statistics_and_step_curves() -> None:
     np.testing.assert_array_equal(table[1], [np.nan, np.nan, 0.5, 0.5, 0.5])
 
 
+def test_without_ray_the_sweep_is_one_line_exit_2(tmp_path: Path, capsys, monkeypatch) -> None:
+    import importlib.util
+
+    real = importlib.util.find_spec
+    monkeypatch.setattr(
+        importlib.util, "find_spec", lambda name, *a: None if name == "ray" else real(name, *a)
+    )
+    task = _cheap_task(tmp_path / "task.yaml")
+    assert main(["sweep", str(task), "--seeds", "0", "--out", str(tmp_path / "x")]) == 2
+    error = capsys.readouterr().err
+    assert error.count("\n") == 1 and "pip install 'pilco[sweep]'" in error
+    assert not (tmp_path / "x").exists()
+
+
 def test_every_variant_invalid_is_bad_input(tmp_path: Path, capsys) -> None:
     task = _cheap_task(tmp_path / "task.yaml")
     code = main(["sweep", str(task), "--grid", "policy.basis_functions=-1,0", "--out", "x"])
