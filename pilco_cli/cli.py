@@ -386,7 +386,8 @@ def sweep(
     if importlib.util.find_spec("ray") is None:
         raise PilcoUserError(
             "pilco sweep runs its runs as Ray tasks, and Ray is not installed",
-            fix="pip install 'pilco[sweep]' (or pip install 'ray>=2.40')",
+            fix="install the sweep extra: pip install -e '.[sweep]' in the repository, or "
+            "pip install 'ray>=2.40'",
         )
     seed_list = parse_seeds(seeds)
     fixed = parse_settings(settings or [])

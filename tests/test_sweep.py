@@ -126,7 +126,7 @@ def test_without_ray_the_sweep_is_one_line_exit_2(tmp_path: Path, capsys, monkey
     task = _cheap_task(tmp_path / "task.yaml")
     assert main(["sweep", str(task), "--seeds", "0", "--out", str(tmp_path / "x")]) == 2
     error = capsys.readouterr().err
-    assert error.count("\n") == 1 and "pip install 'pilco[sweep]'" in error
+    assert error.count("\n") == 1 and "pip install -e '.[sweep]'" in error
     assert not (tmp_path / "x").exists()
 
 
