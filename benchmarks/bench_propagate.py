@@ -24,6 +24,7 @@ import os
 import platform
 import sys
 import time
+from pathlib import Path
 
 
 def parse_arguments(argv: list[str] | None = None) -> argparse.Namespace:
@@ -70,7 +71,6 @@ def dynamics_model(n: int, rng):
 
 def measure(basis_functions: int, horizon: int, sizes: list[int], repeats: int) -> list[dict]:
     """Median seconds of one value-and-gradient call per size (module docstring)."""
-    from pathlib import Path
 
     import jax
     import numpy as np
