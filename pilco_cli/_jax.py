@@ -15,6 +15,7 @@ recently are removed when a process starts (docs/architecture.md, "Compilation c
 from __future__ import annotations
 
 import os
+import stat
 from pathlib import Path
 
 import jax
@@ -41,11 +42,11 @@ def prune_cache(directory: Path, limit_bytes: int = CACHE_LIMIT_BYTES) -> None:
     entries = []
     for path in directory.iterdir():
         try:
-            stat = path.stat()
+            info = path.stat()
         except OSError:
             continue
-        if path.is_file():
-            entries.append((max(stat.st_atime, stat.st_mtime), stat.st_size, path))
+        if stat.S_ISREG(info.st_mode):
+            entries.append((max(info.st_atime, info.st_mtime), info.st_size, path))
     total = sum(size for _, size, _ in entries)
     if total <= limit_bytes:
         return
