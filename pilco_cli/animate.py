@@ -11,7 +11,8 @@ parameters.
 
 Each system has a geometry function, states (..., D) -> view -> part -> points (..., N, 2) in the
 view's plane (a polyline, or one point), kept apart from the drawing so that it can be tested
-without images; :data:`DRAWINGS` dispatches on the system's kind.
+without images; :data:`DRAWINGS` dispatches on the system's kind, and a plug-in system draws
+itself with its own ``sketch`` (:func:`drawing_of`).
 """
 
 from __future__ import annotations
@@ -236,6 +237,24 @@ DRAWINGS: dict[str, SystemDrawing] = {
 }
 
 
+def drawing_of(system: Any) -> SystemDrawing:
+    """The drawing of a shipped system, or of a plug-in from its ``sketch(states, params)``:
+    part name -> points (..., N, 2) in one plane (``docs/plugins.md``)."""
+    if system.kind in DRAWINGS:
+        return DRAWINGS[system.kind]
+    sketch = getattr(system, "sketch", None)
+    if not callable(sketch):
+        raise PilcoUserError(
+            f"the {system.kind} plug-in cannot be drawn: it has no sketch(states, params)",
+            fix="implement sketch to animate it (docs/plugins.md), or report without --animate",
+        )
+    return SystemDrawing(lambda states, params: {"side": sketch(states, params)}, ("side",), _bare)
+
+
+def _bare(ax: Any, view: str, context: Any) -> None:
+    """The stage of a plug-in's drawing: nothing but the axes."""
+
+
 def frame_stride(state_count: int, dt: float, fps: float | None = None) -> int:
     """The number k of time steps between frames: the smallest that keeps the frames within
     :data:`MAX_FRAMES` and, in real time (``fps`` None), at least :data:`SHORTEST_FRAME` apart."""
@@ -367,7 +386,7 @@ class _Scene(NamedTuple):
 
     @classmethod
     def of(cls, context: LearningContext, states: np.ndarray, frames: np.ndarray) -> _Scene:
-        drawing = DRAWINGS[context.system.kind]
+        drawing = drawing_of(context.system)
         target = context.task.cost.target_values(context.system.layout)
         shown = states[:, frames]
         paths = None

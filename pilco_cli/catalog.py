@@ -87,7 +87,8 @@ class Action:
 
     ``symbol`` is the report's name for it. ``when = (option, choice)``: the actuator exists
     only when the system's option has that choice (the Pendubot's outer torque); ``None``:
-    always.
+    always. ``limit``: the largest magnitude the actuator can apply, the default of its entry
+    of ``control.u_max`` and the most that entry may be; ``None``: no limit of its own.
     """
 
     name: str
@@ -95,6 +96,7 @@ class Action:
     description: str
     symbol: str
     when: tuple[str, str] | None = None
+    limit: float | None = None
 
 
 @dataclass(frozen=True)
@@ -176,6 +178,11 @@ class SystemDescription:
         for action in self.actions:
             if action.when is not None and action.when[1] not in options.get(action.when[0], ()):
                 raise PilcoUserError(f"action {action.name} depends on no option choice", where)
+            if action.limit is not None and not _positive(action.limit):
+                raise PilcoUserError(f"action {action.name}'s limit is not positive", where)
+        for state in self.states:
+            if state.target is not None and not _finite(state.target):
+                raise PilcoUserError(f"state {state.name}'s target is not a finite number", where)
 
     @property
     def layout(self) -> StateLayout:
@@ -190,21 +197,36 @@ class SystemDescription:
         """The default ``cost.target``, one entry per state (``None``: "don't care")."""
         return tuple(state.target for state in self.states)
 
-    def action_names(self, settings: Mapping[str, Any] = MappingProxyType({})) -> tuple[str, ...]:
-        """Names of the actuators that exist with the options in ``settings`` (missing options
-        take their defaults; other keys are ignored); their number is the action dimension F."""
+    def actions_with(
+        self, settings: Mapping[str, Any] = MappingProxyType({})
+    ) -> tuple[Action, ...]:
+        """The actuators that exist with the options in ``settings`` (missing options take their
+        defaults; other keys are ignored), in the order of the actions."""
         chosen = {option.name: settings.get(option.name, option.default) for option in self.options}
         return tuple(
-            action.name
+            action
             for action in self.actions
             if action.when is None or chosen[action.when[0]] == action.when[1]
         )
+
+    def action_names(self, settings: Mapping[str, Any] = MappingProxyType({})) -> tuple[str, ...]:
+        """Names of the actuators that exist with the options in ``settings`` (missing options
+        take their defaults; other keys are ignored); their number is the action dimension F."""
+        return tuple(action.name for action in self.actions_with(settings))
 
     def defaults(self) -> dict[str, Any]:
         """The default value of every parameter and option, in the task file's order."""
         values: dict[str, Any] = {p.name: p.default for p in self.parameters}
         values.update((option.name, option.default) for option in self.options)
         return values
+
+
+def _finite(value: Any) -> bool:
+    return not isinstance(value, bool) and isinstance(value, int | float) and math.isfinite(value)
+
+
+def _positive(value: Any) -> bool:
+    return _finite(value) and value > 0
 
 
 _GRAVITY = Parameter("g", GRAVITY, "m/s^2", "Acceleration of gravity.")

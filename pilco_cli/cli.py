@@ -89,13 +89,11 @@ def validate(
     Every default is filled in. Exit code 0 when every file is valid, 2 otherwise (one line on
     stderr per bad file).
     """
-    from pilco_cli.spec import load_task
-
     tasks: dict[str, Task] = {}
     problems: list[PilcoUserError] = []
     for path in task_files:
         try:
-            tasks[str(path)] = load_task(path)
+            tasks[str(path)] = _load_task(path)
         except PilcoUserError as problem:
             problems.append(problem)
     if as_json:
@@ -119,6 +117,20 @@ def validate(
 
 RUNS_ROOT = Path("runs")
 EXIT_INTERRUPTED = 130
+
+
+def _load_task(path: Path) -> Task:
+    """The task file at ``path``, validated, and its system checked (a plug-in's methods are
+    called once: docs/plugins.md), so that nothing is written for a system that cannot run."""
+    from pilco_cli.spec import load_task
+    from pilco_cli.systems import system_of
+
+    task = load_task(path)
+    try:
+        system_of(task.system, task.control.hold)
+    except PilcoUserError as error:
+        raise PilcoUserError(error.what, f"{path}: {error.where}", error.fix) from None
+    return task
 
 
 def _create_run(task: Task, run_dir: Path | None, seed: int | None):
@@ -149,9 +161,8 @@ def simulate(
     from pilco_cli.context import run_context
     from pilco_cli.learn.loop import collect_random_rollouts
     from pilco_cli.progress import key_value_table
-    from pilco_cli.spec import load_task
 
-    task = load_task(task_file)
+    task = _load_task(task_file)
     run = _create_run(task, run_dir, seed)
     with run:
         context = run_context(run)
@@ -188,7 +199,6 @@ def train(
     from pilco_cli.context import run_context
     from pilco_cli.learn.loop import train as train_loop
     from pilco_cli.progress import train_progress
-    from pilco_cli.spec import load_task
 
     if resume is not None:
         if task_file is not None or run_dir is not None or seed is not None:
@@ -223,7 +233,7 @@ def train(
             if run.recovered:
                 typer.echo(f"{PROGRAM}: {run.recovered}", err=True)
         else:
-            run = _create_run(load_task(task_file), run_dir, seed)
+            run = _create_run(_load_task(task_file), run_dir, seed)
         with run:
             context = run_context(run)
             display = train_progress(context.task.name, context.task.policy_searches, console)
@@ -379,7 +389,6 @@ def sweep(
     """
     from rich.console import Console
 
-    from pilco_cli.spec import load_task
     from pilco_cli.sweep.execute import install_stop_handler, plan_manifest, run_sweep
     from pilco_cli.sweep.plan import parse_grid, parse_seeds, parse_settings, resolve_variants
 
@@ -392,7 +401,7 @@ def sweep(
     seed_list = parse_seeds(seeds)
     fixed = parse_settings(settings or [])
     swept = parse_grid(grid or [])
-    task = load_task(task_file)
+    task = _load_task(task_file)
     variants = resolve_variants(task, fixed, swept, str(task_file))
     if all(v.error is not None for v in variants):
         raise PilcoUserError(variants[0].error or "no valid variant")

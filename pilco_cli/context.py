@@ -21,7 +21,7 @@ from pilco_cli.costs import cost_model
 from pilco_cli.policies import PolicyConfig, init_linear_policy, init_rbf_policy
 from pilco_cli.propagate import PropagationSetup
 from pilco_cli.spec import Task, parse_task
-from pilco_cli.systems import System, get_system
+from pilco_cli.systems import System, system_of
 
 if TYPE_CHECKING:
     from pilco_cli.store import RunDirectory
@@ -156,7 +156,7 @@ class LearningContext:
 
 def build_context(task: Task, seed: int | None = None) -> LearningContext:
     """Derive the learning context of ``task`` (optionally with another seed)."""
-    system = get_system(task.system.kind)
+    system = system_of(task.system, task.control.hold)
     params = task.system_params(system.params_type)
     layout = system.layout
     learned_names = task.model.learned_state

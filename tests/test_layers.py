@@ -27,6 +27,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "pilco_cli._jax",
         "pilco_cli.optimize",
         "pilco_cli.catalog",
+        "pilco_cli.plugins",
     ),
     ("pilco_cli.spec",),  # task files
     ("pilco_cli.systems",),  # the simulators

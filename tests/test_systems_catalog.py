@@ -51,7 +51,7 @@ def test_the_spec_model_is_the_catalog_entry(kind):
         assert field_unit(field) == parameter.unit
     for option in entry.options:
         assert model.model_fields[option.name].default == option.default
-    assert model.default_cost_target == tuple(state.target for state in entry.states)
+    assert model(kind=kind).description.default_cost_target == tuple(s.target for s in entry.states)
 
 
 @pytest.mark.parametrize("kind", SYSTEM_KINDS)

@@ -40,6 +40,7 @@ from pilco_cli.spec.limits import (
     MIN_INTEGER,
     integer_out_of_range,
 )
+from pilco_cli.spec.system_params import TASK_DIRECTORY
 from pilco_cli.spec.task import Task
 
 _YAML_FLOAT = re.compile(
@@ -135,7 +136,8 @@ def load_task(path: str | Path) -> Task:
         raise PilcoUserError(
             f"not UTF-8 text (byte {error.start})", source, "save the file as UTF-8"
         ) from None
-    return parse_task(text.replace("\r\n", "\n").replace("\r", "\n"), source)
+    text = text.replace("\r\n", "\n").replace("\r", "\n")
+    return parse_task(text, source, directory=Path(path).absolute().parent)
 
 
 def _read_regular_file(path: str | Path, source: str) -> bytes:
@@ -171,8 +173,10 @@ def _check_size(size: int, source: str) -> None:
         )
 
 
-def parse_task(text: str, source: str = "<text>") -> Task:
-    """Parse YAML ``text`` (named ``source`` in errors) and validate it as a task."""
+def parse_task(text: str, source: str = "<text>", directory: Path | None = None) -> Task:
+    """Parse YAML ``text`` (named ``source`` in errors) and validate it as a task; relative
+    paths in it (a plug-in's ``system.path``) are relative to ``directory``, by default the
+    working directory."""
     _check_size(len(text.encode("utf-8", "surrogatepass")), source)
     try:
         data = _load_yaml(text, source)
@@ -186,7 +190,7 @@ def parse_task(text: str, source: str = "<text>") -> Task:
         raise PilcoUserError(f"YAML syntax error: {error}", source) from None
     if data is None:
         raise PilcoUserError("the task file is empty", source, "see docs/task-reference.md")
-    return task_from_data(data, source)
+    return task_from_data(data, source, directory)
 
 
 def _load_yaml(text: str, source: str) -> Any:
@@ -199,11 +203,12 @@ def _load_yaml(text: str, source: str) -> Any:
         loader.dispose()
 
 
-def task_from_data(data: Any, source: str = "<data>") -> Task:
-    """Validate already-parsed task data (nested dicts and lists) into a :class:`Task`."""
+def task_from_data(data: Any, source: str = "<data>", directory: Path | None = None) -> Task:
+    """Validate already-parsed task data (nested dicts and lists) into a :class:`Task`, with
+    relative paths relative to ``directory`` (by default the working directory)."""
     _check_structure(data, source)
     try:
-        return Task.model_validate(data)
+        return Task.model_validate(data, context={TASK_DIRECTORY: directory})
     except ValidationError as error:
         raise _user_error(error, source) from None
     except RecursionError:

@@ -44,7 +44,9 @@ class ControlSpec(SpecModel):
     u_max: tuple[PositiveNumber, ...] = spec_field(
         description="Control limit per actuator, actions lie in [-u_max, u_max] (sine "
         "squashing, eq. 3.9); one entry per actuator in the system's actuator order "
-        "(unicycle: turntable, wheel; pendubot 'both': inner, outer).",
+        "(unicycle: turntable, wheel; pendubot 'both': inner, outer). Required, unless every "
+        "actuator states a limit of its own (a plug-in's may): those limits are then the "
+        "default, and no entry may exceed its actuator's limit.",
         unit="N or N m",
         min_length=1,
     )

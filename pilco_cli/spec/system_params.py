@@ -5,30 +5,58 @@ system's :class:`pilco_cli.catalog.SystemDescription`, with its default, unit, m
 (a finite number greater than the parameter's lower bound, or equal to it where the catalog
 allows that; an option one of its choices). Names, defaults and texts are the catalog's, so the
 task reference and the simulators cannot disagree with the loader. A system described outside
-the package gets its model from the same :func:`system_model`.
+the package is :class:`PythonSystem` (``kind: python``): a plug-in that brings its own
+description, whose parameters are checked by the same :func:`system_model` of that description.
 """
 
 from __future__ import annotations
 
+from collections.abc import Mapping
+from pathlib import Path
 from typing import Annotated, Any, ClassVar, Literal, Union
 
-from pydantic import Field, create_model
+from pydantic import (
+    Field,
+    PrivateAttr,
+    Strict,
+    ValidationError,
+    ValidationInfo,
+    create_model,
+    model_validator,
+)
 
-from pilco_cli.catalog import CATALOG, Parameter, SystemDescription
-from pilco_cli.spec._base import Number, SpecModel, spec_field
+from pilco_cli.catalog import CATALOG, Action, Parameter, SystemDescription
+from pilco_cli.errors import PilcoUserError
+from pilco_cli.plugins import ENTRY_PATTERN, LoadedPlugin, load_plugin
+from pilco_cli.spec._base import FieldError, Number, SpecModel, spec_field
+
+TASK_DIRECTORY = "task_directory"
+"""Key of the validation context that holds the directory of the task file being read."""
 
 
 class SystemModel(SpecModel):
-    """Common interface of the system models: the catalog entry and the actuators it implies."""
+    """Common interface of the system models: the description, parameter values, actuators."""
 
     catalog_entry: ClassVar[SystemDescription]
-    default_cost_target: ClassVar[tuple[float | None, ...]]  # the catalog entry's
+
+    @property
+    def description(self) -> SystemDescription:
+        """The facts of the system (its catalog entry, or the plug-in's own)."""
+        return self.catalog_entry
+
+    def parameter_values(self) -> dict[str, Any]:
+        """Every parameter and option of the system by name, defaults filled in."""
+        return {name: value for name, value in self.model_dump().items() if name != "kind"}
+
+    @property
+    def actions(self) -> tuple[Action, ...]:
+        """The actuators with this model's options, in the order of ``control.u_max``."""
+        return self.description.actions_with(self.parameter_values())
 
     @property
     def action_names(self) -> tuple[str, ...]:
-        """Names of the actuators with this model's options (from its catalog entry)."""
-        options = {option.name: getattr(self, option.name) for option in self.catalog_entry.options}
-        return self.catalog_entry.action_names(options)
+        """Names of the actuators with this model's options (from its description)."""
+        return tuple(action.name for action in self.actions)
 
     @property
     def action_dim(self) -> int:
@@ -60,7 +88,6 @@ def system_model(entry: SystemDescription) -> type[SystemModel]:
         **fields,
     )
     model.catalog_entry = entry
-    model.default_cost_target = entry.default_cost_target
     return model
 
 
@@ -74,7 +101,97 @@ PendubotSystem = SYSTEM_MODELS["pendubot"]
 CartdoubleSystem = SYSTEM_MODELS["cartdouble"]
 UnicycleSystem = SYSTEM_MODELS["unicycle"]
 
+
+class PythonSystem(SystemModel):
+    """A system implemented outside the package: a Python plug-in (``docs/plugins.md``)."""
+
+    kind: Literal["python"] = spec_field(description="System kind.")
+    entry: Annotated[str, Strict(), Field(pattern=ENTRY_PATTERN)] = spec_field(
+        description="The plug-in, 'module:Name' or 'package.module:Name': a subclass of "
+        "pilco_cli.systems.System (made without arguments) or an instance of one."
+    )
+    path: Annotated[str, Strict()] | None = spec_field(
+        None,
+        description="Directory searched first for the plug-in's module, relative to the task "
+        "file; the resolved task holds it as an absolute path. Default: the directory of the "
+        "task file.",
+    )
+    params: dict[str, Number | Annotated[str, Strict()]] = spec_field(
+        {},
+        description="The plug-in's parameters and options by name; the others take the "
+        "plug-in's defaults. The resolved task lists them all.",
+    )
+    _plugin: LoadedPlugin | None = PrivateAttr(None)
+
+    @model_validator(mode="before")
+    @classmethod
+    def _absolute_path(cls, data: Any, info: ValidationInfo) -> Any:
+        if isinstance(data, Mapping) and data.get("kind") == "python":
+            return {**data, "path": str(plugin_directory(data, info.context))}
+        return data
+
+    @model_validator(mode="after")
+    def _load(self) -> PythonSystem:
+        try:
+            loaded = load_plugin(self.entry, Path(self.path) if self.path else None)
+        except PilcoUserError as error:
+            raise FieldError("entry", error.what, error.fix) from None
+        model = system_model(loaded.description)
+        try:
+            checked = model.model_validate({**self.params, "kind": loaded.description.kind})
+        except ValidationError as error:
+            detail = error.errors()[0]
+            name = ".".join(str(key) for key in detail["loc"])
+            message = str(detail["msg"]).replace("Value error, ", "")
+            if detail["type"] == "extra_forbidden":
+                known = ", ".join(loaded.description.defaults()) or "none"
+                message = f"is not a parameter of the {loaded.description.kind} (its own: {known})"
+            raise FieldError(f"params.{name}", message) from None
+        resolved = self.model_copy(update={"params": checked.parameter_values()})
+        resolved._plugin = loaded
+        return resolved
+
+    @property
+    def plugin(self) -> LoadedPlugin:
+        """The loaded plug-in (its system object and description)."""
+        assert self._plugin is not None, "validated PythonSystem models hold their plug-in"
+        return self._plugin
+
+    @property
+    def description(self) -> SystemDescription:
+        return self.plugin.description
+
+    def parameter_values(self) -> dict[str, Any]:
+        return dict(self.params)
+
+
+def plugin_directory(data: Mapping[str, Any], context: Mapping[str, Any] | None) -> Path:
+    """The absolute directory of the plug-in's module: ``data["path"]`` relative to the task
+    file's directory (the validation context's), or that directory itself; the working
+    directory for a task that is not read from a file."""
+    base = Path((context or {}).get(TASK_DIRECTORY) or ".")
+    path = data.get("path")
+    return (base / path if isinstance(path, str) else base).resolve()
+
+
+def description_of(system: Any, context: Mapping[str, Any] | None) -> SystemDescription | None:
+    """The description of the raw ``system`` section of a task, or ``None`` if it names no
+    system the tool can load (validation then says what is wrong)."""
+    if not isinstance(system, Mapping):
+        return None
+    kind = system.get("kind")
+    if isinstance(kind, str) and kind in SYSTEM_MODELS:
+        return SYSTEM_MODELS[kind].catalog_entry
+    entry, path = system.get("entry"), system.get("path")
+    if kind != "python" or not isinstance(entry, str) or not isinstance(path, str | None):
+        return None
+    try:
+        return load_plugin(entry, plugin_directory(system, context)).description
+    except PilcoUserError:
+        return None
+
+
 SystemSpec = Annotated[
-    Union[tuple(SYSTEM_MODELS.values())],  # type: ignore[valid-type]  # noqa: UP007
+    Union[(*SYSTEM_MODELS.values(), PythonSystem)],  # type: ignore[valid-type]
     Field(discriminator="kind"),
 ]

@@ -1,9 +1,9 @@
 """The task: everything one experiment needs, validated as a whole (report Algorithm 2, inputs).
 
-Defaults that depend on the system (measurement noise, cost target, learned state) are filled in
-before validation, so a validated :class:`Task` is fully resolved. Checks that need the state
-dimension use :data:`pilco_cli.catalog.STATE_LAYOUTS`; the spec layer does not import the
-simulators.
+Defaults that depend on the system (measurement noise, cost target, learned state, control
+limits) are filled in before validation, so a validated :class:`Task` is fully resolved. Checks
+that need the state dimension use the system's description (:mod:`pilco_cli.catalog`, or a
+plug-in's own); the spec layer does not import the simulators.
 """
 
 from __future__ import annotations
@@ -13,9 +13,9 @@ import unicodedata
 from collections.abc import Mapping
 from typing import Annotated, Any, TypeVar
 
-from pydantic import AfterValidator, Field, model_validator
+from pydantic import AfterValidator, Field, ValidationInfo, model_validator
 
-from pilco_cli.catalog import STATE_LAYOUTS, StateLayout
+from pilco_cli.catalog import StateLayout
 from pilco_cli.spec._base import (
     FieldError,
     NonNegativeNumber,
@@ -45,7 +45,7 @@ from pilco_cli.spec.sections import (
     PolicySpec,
     RandomRolloutsSpec,
 )
-from pilco_cli.spec.system_params import SYSTEM_MODELS, SystemSpec
+from pilco_cli.spec.system_params import SystemSpec, description_of
 from pilco_cli.spec.units import duration_to_steps
 
 ParamsT = TypeVar("ParamsT")
@@ -123,29 +123,34 @@ class Task(SpecModel):
 
     @model_validator(mode="before")
     @classmethod
-    def _fill_system_defaults(cls, data: Any) -> Any:
+    def _fill_system_defaults(cls, data: Any, info: ValidationInfo) -> Any:
         if not isinstance(data, Mapping):
             return data
-        system = data.get("system")
-        kind = system.get("kind") if isinstance(system, Mapping) else None
-        if not isinstance(kind, str) or kind not in SYSTEM_MODELS:
+        description = description_of(data.get("system"), info.context)
+        if description is None:
             return data
-        layout = STATE_LAYOUTS[kind]
+        layout = description.layout
         filled = dict(data)
         filled.setdefault("measurement_noise", [DEFAULT_MEASUREMENT_NOISE_STD] * layout.state_dim)
         cost = filled.get("cost")
         if isinstance(cost, Mapping) and "target" not in cost:
-            filled["cost"] = {**cost, "target": list(SYSTEM_MODELS[kind].default_cost_target)}
+            filled["cost"] = {**cost, "target": list(description.default_cost_target)}
         model = filled.get("model", {})
         if isinstance(model, Mapping) and "learned_state" not in model:
             filled["model"] = {**model, "learned_state": list(layout.state_names)}
+        control, system = filled.get("control"), filled["system"]
+        settings = system.get("params") if system.get("kind") == "python" else system
+        settings = settings if isinstance(settings, Mapping) else {}
+        limits = [action.limit for action in description.actions_with(settings)]
+        if isinstance(control, Mapping) and "u_max" not in control and None not in limits:
+            filled["control"] = {**control, "u_max": limits}
         return filled
 
     @model_validator(mode="after")
     def _consistent_with_system(self) -> Task:
-        layout = self.state_layout
+        layout, kind = self.state_layout, self.system_kind
         names = ", ".join(layout.state_names)
-        state = f"the {self.system.kind} state has {layout.state_dim} entries ({names})"
+        state = f"the {kind} state has {layout.state_dim} entries ({names})"
         vectors = {
             "initial_state.mean": self.initial_state.mean,
             "measurement_noise": self.measurement_noise,
@@ -159,13 +164,22 @@ class Task(SpecModel):
                 "initial_state.covariance",
                 f"has {self.initial_state.covariance.dim} rows, {state}",
             )
-        actuators = self.system.action_names
+        actuators = self.system.actions
         if len(self.control.u_max) != len(actuators):
+            names = ", ".join(action.name for action in actuators)
             raise FieldError(
                 "control.u_max",
-                f"has {len(self.control.u_max)} entries, the {self.system.kind} has "
-                f"{len(actuators)} actuator(s) ({', '.join(actuators)})",
+                f"has {len(self.control.u_max)} entries, the {kind} has "
+                f"{len(actuators)} actuator(s) ({names})",
             )
+        for index, (u_max, action) in enumerate(zip(self.control.u_max, actuators, strict=True)):
+            if action.limit is not None and u_max > action.limit:
+                raise FieldError(
+                    f"control.u_max.{index}",
+                    f"{u_max:g} {action.unit} is over the {kind}'s {action.name} limit of "
+                    f"{action.limit:g} {action.unit}",
+                    f"use at most {action.limit:g}",
+                )
         self._check_state_names(layout)
         self._check_durations()
         return self
@@ -177,7 +191,7 @@ class Task(SpecModel):
                 raise FieldError(
                     "model.learned_state",
                     f"unknown state '{name}'",
-                    f"use names of the {self.system.kind} state: {', '.join(layout.state_names)}",
+                    f"use names of the {self.system_kind} state: {', '.join(layout.state_names)}",
                 )
         indices = [layout.index(name) for name in learned]
         if indices != sorted(set(indices)):
@@ -208,7 +222,7 @@ class Task(SpecModel):
                 raise FieldError(
                     f"evaluation.abort.{name}",
                     "is not a state name",
-                    f"use names of the {self.system.kind} state: {', '.join(layout.state_names)}",
+                    f"use names of the {self.system_kind} state: {', '.join(layout.state_names)}",
                 )
 
     def _check_durations(self) -> None:
@@ -260,7 +274,12 @@ class Task(SpecModel):
     @property
     def state_layout(self) -> StateLayout:
         """State names (and angles) of the simulated system, in the order of every vector."""
-        return STATE_LAYOUTS[self.system.kind]
+        return self.system.description.layout
+
+    @property
+    def system_kind(self) -> str:
+        """The system's own kind: ``system.kind``, or a plug-in's name for itself."""
+        return self.system.description.kind
 
     def steps(self, seconds: float) -> int:
         """Number of time steps of ``dt`` in ``seconds``; see :mod:`pilco_cli.spec.units`."""
@@ -269,7 +288,7 @@ class Task(SpecModel):
     def system_params(self, params_type: type[ParamsT]) -> ParamsT:
         """The system's physical parameters as ``params_type`` (a dataclass or NamedTuple whose
         field names are parameter names of the task's system model)."""
-        values = self.system.model_dump()
+        values = self.system.parameter_values()
         names = _field_names(params_type)
         missing = [name for name in names if name not in values]
         if missing:
@@ -288,7 +307,7 @@ class Task(SpecModel):
 
     def _check_layout(self, layout: StateLayout) -> None:
         if layout.state_names != self.state_layout.state_names:
-            raise ValueError(f"layout {layout.state_names} is not the {self.system.kind} layout")
+            raise ValueError(f"layout {layout.state_names} is not the {self.system_kind} layout")
 
 
 def _field_names(params_type: type) -> tuple[str, ...]:

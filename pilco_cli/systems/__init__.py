@@ -3,18 +3,23 @@ the cart-pole, Pendubot, cart-double pendulum and robotic unicycle, and their ba
 
 ``get_system(kind)`` returns the :class:`System` of a kind in
 :data:`pilco_cli.catalog.SYSTEM_KINDS`; its facts (state, actuators, parameters) are its catalog
-entry, ``System.catalog_entry``. :mod:`pilco_cli.systems.integrate` steps and simulates any of
-them.
+entry, ``System.catalog_entry``. ``system_of(task.system)`` returns the system a task names, a
+shipped one or a checked plug-in (:mod:`pilco_cli.systems.plugin`).
+:mod:`pilco_cli.systems.integrate` steps and simulates any of them.
 """
 
 from __future__ import annotations
 
+from typing import Any
+
 from pilco_cli.catalog import SYSTEM_KINDS, describe
+from pilco_cli.errors import PilcoUserError
 from pilco_cli.systems.base import CostGeometry, System
 from pilco_cli.systems.cartdouble import CartDouble, CartDoubleParams
 from pilco_cli.systems.cartpole import CartPole, CartPoleParams
 from pilco_cli.systems.integrate import Rollouts, simulate, step
 from pilco_cli.systems.pendubot import Pendubot, PendubotParams
+from pilco_cli.systems.plugin import plugin_system
 from pilco_cli.systems.unicycle import Unicycle, UnicycleParams
 
 _SYSTEMS: dict[str, System] = {
@@ -27,6 +32,22 @@ def get_system(kind: str) -> System:
     """The simulated system of ``kind`` (one of :data:`pilco_cli.catalog.SYSTEM_KINDS`); an
     unknown kind is a user error."""
     return _SYSTEMS[describe(kind).kind]
+
+
+def system_of(spec: Any, hold: str = "zero_order") -> System:
+    """The system of a task's validated ``system`` section, to be driven under ``hold``
+    (``control.hold``): the shipped system of its kind, or the plug-in it names (``kind:
+    python``), checked with the task's parameters."""
+    if spec.kind != "python":
+        return get_system(spec.kind)
+    system = plugin_system(spec.plugin, spec.parameter_values(), "system")
+    if system.discrete and hold != "zero_order":
+        raise PilcoUserError(
+            f"the {system.kind} steps discretely, one action per interval",
+            "control.hold",
+            "use control.hold: zero_order",
+        )
+    return system
 
 
 __all__ = [
@@ -44,4 +65,5 @@ __all__ = [
     "get_system",
     "simulate",
     "step",
+    "system_of",
 ]

@@ -16,7 +16,7 @@ from __future__ import annotations
 import dataclasses
 from collections.abc import Mapping
 from dataclasses import dataclass
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 
@@ -84,18 +84,48 @@ def _check_parameters(entry: SystemDescription, params: Any) -> None:
             )
 
 
-@dataclass(frozen=True)
 class System:
-    """One kind of simulated system. Subclasses implement the physics; instances are immutable.
+    """One kind of system. Subclasses implement the physics and set the class attributes below;
+    a system holds no state of its own, so one instance serves every run.
 
-    ``max_substep`` (s) is the longest Runge-Kutta substep :func:`pilco_cli.systems.integrate.step`
-    takes for this system, chosen so that simulations stay within 1e-8 of a high-accuracy
-    reference (see ``benchmarks/results/simulate.md``).
+    - ``catalog_entry``: its facts (:class:`pilco_cli.catalog.SystemDescription`).
+    - ``params_type``: the frozen dataclass of its parameters; built from ``catalog_entry`` by
+      :func:`params_type` when a subclass does not set it.
+    - ``max_substep`` (s): the longest Runge-Kutta substep
+      :func:`pilco_cli.systems.integrate.step` takes for it, chosen for the shipped systems so
+      that simulations stay within 1e-8 of a high-accuracy reference (see
+      ``benchmarks/results/simulate.md``).
+
+    The dynamics are either continuous, :meth:`dxdt` (integrated under zero- or first-order
+    hold), or discrete, :meth:`step` (one control interval at a time, zero-order hold only).
     """
 
-    catalog_entry: SystemDescription
-    params_type: type
-    max_substep: float
+    catalog_entry: ClassVar[SystemDescription]
+    params_type: ClassVar[type]
+    max_substep: ClassVar[float] = 0.01
+
+    def __init_subclass__(cls, **kwargs: Any) -> None:
+        super().__init_subclass__(**kwargs)
+        entry = cls.__dict__.get("catalog_entry")
+        if isinstance(entry, SystemDescription) and "params_type" not in cls.__dict__:
+            made = params_type(entry, f"{cls.__name__}Params", cls.__module__)
+            made.__qualname__ = f"{cls.__qualname__}.params_type"  # pickle finds it there
+            cls.params_type = made
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}()"
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self)
+
+    def __hash__(self) -> int:
+        return hash(type(self))
+
+    @property
+    def discrete(self) -> bool:
+        """Whether the system gives its dynamics as a discrete :meth:`step`, not as
+        :meth:`dxdt`."""
+        return type(self).step is not System.step
 
     @property
     def kind(self) -> str:
@@ -138,12 +168,18 @@ class System:
         """Time derivative of states (..., D) under actions (..., F) held at their value."""
         raise NotImplementedError
 
+    def step(self, state: np.ndarray, action: np.ndarray, params: Any, dt: float) -> np.ndarray:
+        """The states (..., D) one control interval dt after states (..., D), under actions
+        (..., F) held over the interval; only a discrete system implements it."""
+        raise NotImplementedError
+
     def tip_distance(self, state: np.ndarray, params: Any) -> np.ndarray:
         """Distance d(x) (m) from the tip to its target, as the report's evaluation measures it."""
         raise NotImplementedError
 
     def energy(self, state: np.ndarray, params: Any) -> np.ndarray:
-        """Total mechanical energy (J) of states (..., D), conserved without friction and input."""
+        """Total mechanical energy (J) of states (..., D), conserved without friction and input
+        (optional: the tests of the shipped systems check their equations with it)."""
         raise NotImplementedError
 
     def cost_geometry(self, params: Any) -> CostGeometry:

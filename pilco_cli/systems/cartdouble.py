@@ -20,11 +20,9 @@ The report's right-hand side (c1, c2, c3) is correct and is what :meth:`CartDoub
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from pilco_cli.catalog import CATALOG, SystemDescription
+from pilco_cli.catalog import CATALOG
 from pilco_cli.systems.base import (
     CostGeometry,
     System,
@@ -37,13 +35,12 @@ from pilco_cli.systems.base import (
 CartDoubleParams = params_type(CATALOG["cartdouble"], "CartDoubleParams", __name__)
 
 
-@dataclass(frozen=True)
 class CartDouble(System):
     """The cart-double pendulum of section 3.7.3."""
 
-    catalog_entry: SystemDescription = CATALOG["cartdouble"]
-    params_type: type = CartDoubleParams
-    max_substep: float = 0.0015
+    catalog_entry = CATALOG["cartdouble"]
+    params_type = CartDoubleParams
+    max_substep = 0.0015
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: CartDoubleParams) -> np.ndarray:
         """d/dt [x, dx, dtheta2, dtheta3, theta2, theta3] from the 3x3 system of B.3."""

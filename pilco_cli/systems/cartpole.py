@@ -11,23 +11,20 @@ they agree with the report's final ODE, which has no typos.
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from pilco_cli.catalog import CATALOG, SystemDescription
+from pilco_cli.catalog import CATALOG
 from pilco_cli.systems.base import CostGeometry, System, check_action, columns, params_type
 
 CartPoleParams = params_type(CATALOG["cartpole"], "CartPoleParams", __name__)
 
 
-@dataclass(frozen=True)
 class CartPole(System):
     """The cart-pole system of section 3.7.1."""
 
-    catalog_entry: SystemDescription = CATALOG["cartpole"]
-    params_type: type = CartPoleParams
-    max_substep: float = 0.0025
+    catalog_entry = CATALOG["cartpole"]
+    params_type = CartPoleParams
+    max_substep = 0.0025
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: CartPoleParams) -> np.ndarray:
         """d/dt [x, dx, dtheta, theta] (appendix B.1, final ODE)."""

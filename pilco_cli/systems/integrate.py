@@ -75,12 +75,17 @@ def step(
     """Integrate one control interval of length dt (eq. 3.34) from states (..., D).
 
     Zero-order hold applies ``action`` throughout. First-order hold (eq. 3.39) ramps linearly from
-    ``action`` (u_{t-1}) at the start to ``next_action`` (u_t) at the end of the interval.
+    ``action`` (u_{t-1}) at the start to ``next_action`` (u_t) at the end of the interval. A
+    discrete system (:attr:`System.discrete`) takes the interval in its own ``step``.
     """
     if hold not in HOLDS:
         raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
     x = np.asarray(state, dtype=np.float64)
     start = np.asarray(action, dtype=np.float64)
+    if system.discrete:
+        if hold != "zero_order":
+            raise ValueError(f"the {system.kind} steps discretely: it takes zero-order hold only")
+        return np.asarray(system.step(x, start, params, dt), dtype=np.float64)
     if hold == "first_order":
         if next_action is None:
             raise ValueError("first-order hold needs next_action (the decision u_t)")

@@ -16,11 +16,9 @@ agree with the report's linear system (B.2 end).
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from pilco_cli.catalog import CATALOG, SystemDescription
+from pilco_cli.catalog import CATALOG
 from pilco_cli.systems.base import (
     CostGeometry,
     System,
@@ -33,13 +31,12 @@ from pilco_cli.systems.base import (
 PendubotParams = params_type(CATALOG["pendubot"], "PendubotParams", __name__)
 
 
-@dataclass(frozen=True)
 class Pendubot(System):
     """The Pendubot of section 3.7.2, with one or two actuated joints."""
 
-    catalog_entry: SystemDescription = CATALOG["pendubot"]
-    params_type: type = PendubotParams
-    max_substep: float = 0.0015
+    catalog_entry = CATALOG["pendubot"]
+    params_type = PendubotParams
+    max_substep = 0.0015
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: PendubotParams) -> np.ndarray:
         """d/dt [dtheta2, dtheta3, theta2, theta3] from the 2x2 system at the end of B.2."""

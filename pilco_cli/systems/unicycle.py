@@ -30,11 +30,9 @@ C = [rw, rf/2, rf/2] and j_target = [1, 1, 1], C (j - j_target) = -d, so |C (j -
 
 from __future__ import annotations
 
-from dataclasses import dataclass
-
 import numpy as np
 
-from pilco_cli.catalog import CATALOG, SystemDescription
+from pilco_cli.catalog import CATALOG
 from pilco_cli.systems.base import (
     CostGeometry,
     System,
@@ -57,13 +55,12 @@ def _rates(dtheta, dphi, dpsi_w, dpsi_f, dpsi_t, st, ct, sf, cf):
     return w1, w2, w2 + dpsi_t, w3, ww
 
 
-@dataclass(frozen=True)
 class Unicycle(System):
     """The robotic unicycle of section 3.7.4."""
 
-    catalog_entry: SystemDescription = CATALOG["unicycle"]
-    params_type: type = UnicycleParams
-    max_substep: float = 0.005
+    catalog_entry = CATALOG["unicycle"]
+    params_type = UnicycleParams
+    max_substep = 0.005
 
     def dxdt(self, state: np.ndarray, action: np.ndarray, params: UnicycleParams) -> np.ndarray:
         """dz/dt from the notes: q'' = -A^{-1} b, x' = rw cos(phi) psi_w', y' = rw sin(phi) psi_w'.
