@@ -239,7 +239,9 @@ DRAWINGS: dict[str, SystemDrawing] = {
 
 def drawing_of(system: Any) -> SystemDrawing:
     """The drawing of a shipped system, or of a plug-in from its ``sketch(states, params)``:
-    part name -> points (..., N, 2) in one plane (``docs/plugins.md``)."""
+    part name -> points (..., N, 2) in one plane (``docs/plugins.md``). An external system is
+    drawn as the system it describes."""
+    system = getattr(system, "described", system)
     if system.kind in DRAWINGS:
         return DRAWINGS[system.kind]
     sketch = getattr(system, "sketch", None)

@@ -433,6 +433,61 @@ def sweep(
         restore()
 
 
+@app.command("serve-system")
+def serve_system(
+    task_file: Annotated[Path, typer.Argument(metavar="TASK.yaml", help="Task file.")],
+    port: Annotated[
+        int,
+        typer.Option(min=0, max=65535, help="TCP port to listen on; 0 picks a free one."),
+    ] = 0,
+    host: Annotated[str, typer.Option(help="Address to listen on.")] = "127.0.0.1",
+    stdio: Annotated[
+        bool, typer.Option("--stdio", help="Serve one session on stdin and stdout instead.")
+    ] = False,
+    delay: Annotated[
+        float, typer.Option(min=0.0, help="Actuation delay (s), shorter than the task's dt.")
+    ] = 0.01,
+    realtime: Annotated[
+        bool, typer.Option("--realtime", help="Take dt of wall time per interval, as a rig.")
+    ] = False,
+    seed: opt.Seed = None,
+) -> None:
+    """Serve the task's simulated system over the socket protocol, as a rig would.
+
+    The reference server of docs/socket-systems.md: the task's system and parameters, its
+    measurement noise as sensor noise, control.u_max as the motor's limit, and each action
+    applied --delay seconds late. On TCP it prints "listening on HOST:PORT" and serves one
+    connection at a time until stopped (Ctrl-C).
+    """
+    import signal
+
+    from pilco_cli.systems.serve import rig_factory, serve_stream, serve_tcp
+
+    task = _load_task(task_file)
+    new_rig = rig_factory(task, delay=delay, realtime=realtime, seed=seed)
+    if stdio:
+        serve_stream(new_rig(), sys.stdin.buffer, sys.stdout.buffer)
+        return
+
+    def listening(address: str, bound: int) -> None:
+        typer.echo(f"listening on {address}:{bound}")
+        sys.stdout.flush()
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        serve_tcp(new_rig, host, port, listening)
+    except KeyboardInterrupt:
+        typer.echo("stopped", err=True)
+    except OSError as error:
+        raise PilcoUserError(
+            f"cannot listen on {host}:{port}: {error.strerror or error}",
+            fix="choose another --port or --host",
+        ) from None
+
+
 @app.command()
 def check(
     run_dir: Annotated[Path, typer.Argument(metavar="RUN_DIR", help="A run directory.")],

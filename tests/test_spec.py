@@ -68,6 +68,10 @@ REPORT = {
     ),
     "cartdouble": (0.075, [20], 1 / 4, -0.2, 40, 99, 25, 200, [0, 0, 0, 0, PI, PI], 1e-2, 267),
     "unicycle": (0.05, [10, 50], 1 / 100, 0.0, 20, 200, 11, None, [0] * 12, 0.25**2, 600),
+    # Section 3.7.1, hardware experiment: 10 Hz, 1/a ~ 0.07 m, T_init = T_max = 2.5 s; the
+    # report gives no number of searches (it needed 5) nor basis functions: ours, in the file.
+    "cartpole-hardware": (0.1, [10], 0.07**2, 0.0, 25, 25, 10, 100, [0] * 4, 1e-2, 25),
+    "cartpole-hardware-socket": (0.1, [10], 0.07**2, 0.0, 25, 25, 10, 100, [0] * 4, 1e-2, 25),
 }
 
 
@@ -105,6 +109,19 @@ def test_shipped_task_has_the_reports_values(name: str) -> None:
         task.initial_state.covariance_matrix(), var * np.eye(len(mean)), atol=0
     )
     assert task.evaluation.rollouts == 1000
+
+
+def test_the_socket_task_is_the_hardware_task_through_a_socket() -> None:
+    simulated = load_task(ROOT / "tasks" / "cartpole-hardware.yaml")
+    socket = load_task(ROOT / "tasks" / "cartpole-hardware-socket.yaml")
+    assert (simulated.system.m1, simulated.system.m2, simulated.system.l) == (0.7, 0.325, 0.125)
+    assert socket.system.kind == "socket"
+    assert socket.system.describes == simulated.system  # the same facts, Table 3.5
+    assert socket.measurement_noise == (0.0,) * 4  # the rig measures; the tool adds nothing
+    differences = {
+        key for key, value in socket.model_dump().items() if simulated.model_dump()[key] != value
+    }
+    assert differences == {"name", "system", "measurement_noise"}
 
 
 def test_table_values_of_the_variants_and_the_unicycle() -> None:

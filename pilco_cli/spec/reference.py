@@ -134,7 +134,7 @@ def _flatten(
         return
     unit = field_unit(field) if field else None
     value = _compact(data)
-    if unit == "s" and keys != ("dt",):
+    if unit == "s" and keys not in (("dt",), ("system", "timeout")):  # durations in steps
         value = f"{value} ({task.steps(data)} steps)"
     rows.append((".".join(keys), value, unit or ""))
 

@@ -28,7 +28,7 @@ from pydantic import (
 from pilco_cli.catalog import CATALOG, Action, Parameter, SystemDescription
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.plugins import ENTRY_PATTERN, LoadedPlugin, load_plugin
-from pilco_cli.spec._base import FieldError, Number, SpecModel, spec_field
+from pilco_cli.spec._base import FieldError, Number, PositiveNumber, SpecModel, spec_field
 
 TASK_DIRECTORY = "task_directory"
 """Key of the validation context that holds the directory of the task file being read."""
@@ -166,9 +166,9 @@ class PythonSystem(SystemModel):
 
 
 def plugin_directory(data: Mapping[str, Any], context: Mapping[str, Any] | None) -> Path:
-    """The absolute directory of the plug-in's module: ``data["path"]`` relative to the task
-    file's directory (the validation context's), or that directory itself; the working
-    directory for a task that is not read from a file."""
+    """The absolute directory ``data["path"]`` (a plug-in's module, a server command's working
+    directory) relative to the task file's directory (the validation context's), or that
+    directory itself; the working directory for a task that is not read from a file."""
     base = Path((context or {}).get(TASK_DIRECTORY) or ".")
     path = data.get("path")
     return (base / path if isinstance(path, str) else base).resolve()
@@ -182,6 +182,8 @@ def description_of(system: Any, context: Mapping[str, Any] | None) -> SystemDesc
     kind = system.get("kind")
     if isinstance(kind, str) and kind in SYSTEM_MODELS:
         return SYSTEM_MODELS[kind].catalog_entry
+    if kind == "socket":
+        return description_of(system.get("describes"), context)
     entry, path = system.get("entry"), system.get("path")
     if kind != "python" or not isinstance(entry, str) or not isinstance(path, str | None):
         return None
@@ -191,7 +193,72 @@ def description_of(system: Any, context: Mapping[str, Any] | None) -> SystemDesc
         return None
 
 
-SystemSpec = Annotated[
+DescribedSystemSpec = Annotated[
     Union[(*SYSTEM_MODELS.values(), PythonSystem)],  # type: ignore[valid-type]
+    Field(discriminator="kind"),
+]
+"""A system the tool can describe (and simulate): a shipped kind or a plug-in."""
+
+_ADDRESS = r"^[A-Za-z0-9_.:\-\[\]]+:[0-9]{1,5}$"
+
+
+class SocketSystem(SystemModel):
+    """A system driven over a line-delimited JSON protocol (``docs/socket-systems.md``): a TCP
+    server, or a program started by the tool and spoken to on its stdin and stdout."""
+
+    kind: Literal["socket"] = spec_field(description="System kind.")
+    address: Annotated[str, Strict(), Field(pattern=_ADDRESS)] | None = spec_field(
+        None,
+        description="host:port of the system's TCP server (`pilco serve-system ... --port`). "
+        "Exactly one of address and command.",
+    )
+    command: tuple[Annotated[str, Strict(), Field(min_length=1)], ...] | None = spec_field(
+        None,
+        description="A program (with its arguments) that speaks the protocol on its stdin and "
+        "stdout, started for each batch of rollouts in the directory `path`.",
+        min_length=1,
+    )
+    path: Annotated[str, Strict()] | None = spec_field(
+        None,
+        description="Working directory of `command`, relative to the task file; the resolved "
+        "task holds it as an absolute path. Default: the directory of the task file.",
+    )
+    timeout: PositiveNumber = spec_field(
+        10.0,
+        description="Longest wait for each reply of the system; a longer wait is an error, and "
+        "the run stays resumable from its last complete trial.",
+        unit="s",
+    )
+    describes: DescribedSystemSpec = spec_field(
+        description="The system's facts: states, actions, parameters, tip distance and cost, as "
+        "a shipped kind or a plug-in (`kind` and its parameters). Its dynamics are the real "
+        "system's."
+    )
+
+    @model_validator(mode="before")
+    @classmethod
+    def _absolute_path(cls, data: Any, info: ValidationInfo) -> Any:
+        if isinstance(data, Mapping) and data.get("kind") == "socket" and data.get("command"):
+            return {**data, "path": str(plugin_directory(data, info.context))}
+        return data
+
+    @model_validator(mode="after")
+    def _one_channel(self) -> SocketSystem:
+        if (self.address is None) == (self.command is None):
+            raise FieldError(
+                "address", "give exactly one of address and command", "e.g. address: 127.0.0.1:5555"
+            )
+        return self
+
+    @property
+    def description(self) -> SystemDescription:
+        return self.describes.description
+
+    def parameter_values(self) -> dict[str, Any]:
+        return self.describes.parameter_values()
+
+
+SystemSpec = Annotated[
+    Union[(*SYSTEM_MODELS.values(), PythonSystem, SocketSystem)],  # type: ignore[valid-type]
     Field(discriminator="kind"),
 ]

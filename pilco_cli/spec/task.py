@@ -100,7 +100,9 @@ class Task(SpecModel):
     initial_state: InitialStateSpec = spec_field(description="Start state distribution p(x_0).")
     measurement_noise: tuple[NonNegativeNumber, ...] = spec_field(
         description="Standard deviation of the Gaussian noise on each measured state entry, in "
-        f"the system's order; zero allowed. Default: {DEFAULT_MEASUREMENT_NOISE_STD} each.",
+        f"the system's order; zero allowed. Default: {DEFAULT_MEASUREMENT_NOISE_STD} each; 0 "
+        "for a system over a socket, whose measurements are what they are (the tool adds this "
+        "noise to them).",
         unit="state units",
     )
     cost: CostSpec = spec_field(description="Immediate cost (section 3.6).")
@@ -131,14 +133,19 @@ class Task(SpecModel):
             return data
         layout = description.layout
         filled = dict(data)
-        filled.setdefault("measurement_noise", [DEFAULT_MEASUREMENT_NOISE_STD] * layout.state_dim)
+        system = filled["system"]
+        # A system over a socket measures its own states: the tool adds no noise of its own.
+        noise = 0.0 if system.get("kind") == "socket" else DEFAULT_MEASUREMENT_NOISE_STD
+        filled.setdefault("measurement_noise", [noise] * layout.state_dim)
         cost = filled.get("cost")
         if isinstance(cost, Mapping) and "target" not in cost:
             filled["cost"] = {**cost, "target": list(description.default_cost_target)}
         model = filled.get("model", {})
         if isinstance(model, Mapping) and "learned_state" not in model:
             filled["model"] = {**model, "learned_state": list(layout.state_names)}
-        control, system = filled.get("control"), filled["system"]
+        control = filled.get("control")
+        if system.get("kind") == "socket" and isinstance(system.get("describes"), Mapping):
+            system = system["describes"]
         settings = system.get("params") if system.get("kind") == "python" else system
         settings = settings if isinstance(settings, Mapping) else {}
         limits = [action.limit for action in description.actions_with(settings)]

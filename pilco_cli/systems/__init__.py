@@ -4,12 +4,14 @@ the cart-pole, Pendubot, cart-double pendulum and robotic unicycle, and their ba
 ``get_system(kind)`` returns the :class:`System` of a kind in
 :data:`pilco_cli.catalog.SYSTEM_KINDS`; its facts (state, actuators, parameters) are its catalog
 entry, ``System.catalog_entry``. ``system_of(task.system)`` returns the system a task names, a
-shipped one or a checked plug-in (:mod:`pilco_cli.systems.plugin`).
+shipped one, a checked plug-in (:mod:`pilco_cli.systems.plugin`) or a system over a socket
+(:mod:`pilco_cli.systems.remote`).
 :mod:`pilco_cli.systems.integrate` steps and simulates any of them.
 """
 
 from __future__ import annotations
 
+from pathlib import Path
 from typing import Any
 
 from pilco_cli.catalog import SYSTEM_KINDS, describe
@@ -20,6 +22,7 @@ from pilco_cli.systems.cartpole import CartPole, CartPoleParams
 from pilco_cli.systems.integrate import Rollouts, simulate, step
 from pilco_cli.systems.pendubot import Pendubot, PendubotParams
 from pilco_cli.systems.plugin import plugin_system
+from pilco_cli.systems.remote import RemoteSystem
 from pilco_cli.systems.unicycle import Unicycle, UnicycleParams
 
 _SYSTEMS: dict[str, System] = {
@@ -38,6 +41,8 @@ def system_of(spec: Any, hold: str = "zero_order") -> System:
     """The system of a task's validated ``system`` section, to be driven under ``hold``
     (``control.hold``): the shipped system of its kind, or the plug-in it names (``kind:
     python``), checked with the task's parameters."""
+    if spec.kind == "socket":
+        return _remote_system(spec, hold)
     if spec.kind != "python":
         return get_system(spec.kind)
     system = plugin_system(spec.plugin, spec.parameter_values(), "system")
@@ -50,6 +55,28 @@ def system_of(spec: Any, hold: str = "zero_order") -> System:
     return system
 
 
+def _remote_system(spec: Any, hold: str) -> RemoteSystem:
+    if hold != "zero_order":
+        raise PilcoUserError(
+            "a system over a socket holds each action itself for one interval",
+            "control.hold",
+            "use control.hold: zero_order",
+        )
+    described = system_of(spec.describes)
+    address = None
+    if spec.address is not None:
+        host, port = spec.address.rsplit(":", 1)
+        address = (host.strip("[]"), int(port))
+    directory = Path(spec.path) if spec.path else None
+    return RemoteSystem(
+        described,
+        address=address,
+        command=spec.command,
+        directory=directory,
+        timeout=spec.timeout,
+    )
+
+
 __all__ = [
     "CartDouble",
     "CartDoubleParams",
@@ -58,6 +85,7 @@ __all__ = [
     "CostGeometry",
     "Pendubot",
     "PendubotParams",
+    "RemoteSystem",
     "Rollouts",
     "System",
     "Unicycle",

@@ -24,6 +24,7 @@ from typing import Any, NamedTuple
 import numpy as np
 
 from pilco_cli.systems.base import System
+from pilco_cli.systems.external import ExternalSystem, drive
 
 HOLDS = ("zero_order", "first_order")
 
@@ -143,7 +144,8 @@ def simulate(
     ``abort(x) (B, D) -> (B,) bool`` is true for its start state or after a transition stops
     there. The controller always gets all B rows; stopped rows carry their last observation, and
     their decisions are discarded. The noise is drawn for all B rows at every step, so a rollout's
-    noise does not depend on the others.
+    noise does not depend on the others. An external system (:mod:`pilco_cli.systems.external`)
+    runs the rollouts one after another, its controller seeing one row at a time.
     """
     if hold not in HOLDS:
         raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
@@ -155,6 +157,10 @@ def simulate(
     noise = np.asarray(noise_std, dtype=np.float64)
     if noise.shape not in ((), (dim,)) or np.any(noise < 0):
         raise ValueError(f"noise_std must be a scalar or ({dim},) and not negative, got {noise}")
+    if isinstance(system, ExternalSystem):
+        if hold != "zero_order":
+            raise ValueError("an external system holds each action itself: zero_order only")
+        return Rollouts(*drive(system, params, x, controller, steps, dt, noise, rng, abort))
 
     def measure(true_states: np.ndarray) -> np.ndarray:
         return true_states + noise * rng.standard_normal((batch, dim))

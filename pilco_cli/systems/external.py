@@ -1,0 +1,124 @@
+"""Systems the tool cannot integrate but drives one control interval at a time: a real rig over a
+socket (:mod:`pilco_cli.systems.socket`), or any other source of measured states.
+
+An :class:`ExternalSystem` opens a :class:`Session` for a batch of rollouts. The session's
+``reset`` starts a rollout and returns the measured start state; ``act`` applies an action for one
+interval dt (zero-order hold: the system holds it) and returns the state measured at its end;
+``close`` ends the session. :func:`drive` runs the rollouts of a batch one after another through
+one session, with the same contract as the batched simulation
+(:func:`pilco_cli.systems.integrate.simulate`): the same :class:`Rollouts`, the same abort test,
+and the task's measurement noise added to what the system measures.
+
+The facts of an external system (its states, actions, tip distance and cost geometry) are those of
+the system it ``describes``: a shipped kind or a plug-in, given in the task. Its dynamics are
+whatever the real system does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable
+from typing import Any, Protocol
+
+import numpy as np
+
+from pilco_cli.systems.base import CostGeometry, System
+
+
+class Session(Protocol):
+    """One connection to an external system, for the rollouts of one batch."""
+
+    def reset(self, start: np.ndarray) -> np.ndarray:
+        """Start a rollout near ``start`` (D,) (the system may not be able to set it exactly)
+        and return the measured start state (D,)."""
+        ...
+
+    def act(self, action: np.ndarray) -> np.ndarray:
+        """Apply ``action`` (F,) for one interval and return the state (D,) measured at its end."""
+        ...
+
+    def close(self) -> None:
+        """End the session (also after an error)."""
+        ...
+
+
+class ExternalSystem(System):
+    """A system driven through a :class:`Session`; its facts are those of ``described``."""
+
+    def __init__(self, described: System) -> None:
+        self.described = described
+
+    def __repr__(self) -> str:
+        return f"{type(self).__name__}({self.described!r})"
+
+    def __eq__(self, other: object) -> bool:
+        return type(other) is type(self) and other.__dict__ == self.__dict__
+
+    def __hash__(self) -> int:
+        return hash((type(self), self.described))
+
+    @property
+    def catalog_entry(self):  # type: ignore[override]
+        return self.described.catalog_entry
+
+    @property
+    def params_type(self) -> type:  # type: ignore[override]
+        return self.described.params_type
+
+    def open(self, params: Any, dt: float) -> Session:
+        """A new session with the system, whose control interval is ``dt`` (s)."""
+        raise NotImplementedError
+
+    def tip_distance(self, state: np.ndarray, params: Any) -> np.ndarray:
+        return self.described.tip_distance(state, params)
+
+    def cost_geometry(self, params: Any) -> CostGeometry:
+        return self.described.cost_geometry(params)
+
+
+def drive(
+    system: ExternalSystem,
+    params: Any,
+    x0: np.ndarray,
+    controller: Callable[[np.ndarray, int], np.ndarray],
+    steps: int,
+    dt: float,
+    noise_std: np.ndarray,
+    rng: np.random.Generator,
+    abort: Callable[[np.ndarray], np.ndarray] | None,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Run the rollouts from the start states x0 (B, D) one after another through one session
+    of ``system``: the fields of :class:`pilco_cli.systems.integrate.Rollouts`, whose contract
+    :func:`pilco_cli.systems.integrate.simulate` states. The controller gets one row at a time."""
+    batch, dim = x0.shape
+    width = len(system.action_names(params))
+    states = np.full((batch, steps + 1, dim), np.nan)
+    observed = np.full((batch, steps + 1, dim), np.nan)
+    actions = np.full((batch, steps, width), np.nan)
+    length = np.zeros(batch, dtype=np.int64)
+    aborted = np.zeros(batch, dtype=bool)
+
+    def measured(state: np.ndarray) -> np.ndarray:
+        return state + noise_std * rng.standard_normal(dim)
+
+    session = system.open(params, dt)
+    try:
+        for b in range(batch):
+            x = session.reset(x0[b])
+            states[b, 0], observed[b, 0] = x, measured(x)
+            if abort is not None and abort(x[None])[0]:
+                aborted[b] = True
+                continue
+            for t in range(steps):
+                u = np.asarray(controller(observed[b, t][None].copy(), t), dtype=np.float64)
+                if u.shape != (1, width):
+                    raise ValueError(f"controller returned shape {u.shape}, not {(1, width)}")
+                x = session.act(u[0])
+                actions[b, t], states[b, t + 1] = u[0], x
+                observed[b, t + 1] = measured(x)
+                length[b] += 1
+                if abort is not None and abort(x[None])[0]:
+                    aborted[b] = True
+                    break
+    finally:
+        session.close()
+    return states, observed, actions, aborted, length

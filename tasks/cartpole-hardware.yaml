@@ -1,0 +1,49 @@
+# The report's hardware cart-pole (section 3.7.1, "Hardware Experiment"), simulated: Table 3.5's
+# pendulum and cart, sampled at 10 Hz, with the cost width and the horizon the report derived from
+# the pendulum's length. Train it directly, or serve it as a rig for cartpole-hardware-socket.yaml:
+#   pilco serve-system tasks/cartpole-hardware.yaml --port 50007
+# The server adds this task's measurement noise as sensor noise and applies every force 10 ms late
+# (--delay): the real rig's motor, amplifier and friction are not in the report.
+# Report: Table 3.6 (learned after 17.5 s of interaction, 7 trials: 2 random + 5 with the policy).
+name: cartpole-hardware
+seed: 0
+system:
+  kind: cartpole
+  m1: 0.7          # kg, mass of the cart (Table 3.5, "M")
+  m2: 0.325        # kg, mass of the pendulum (Table 3.5)
+  l: 0.125         # m, length of the pendulum (Table 3.5)
+  b: 0.1           # N s/m: not given by the report, our choice (the simulated cart-pole's)
+  g: 9.82
+dt: 0.1            # s: 10 Hz, "about seven times faster than the characteristic frequency"
+control:
+  hold: zero_order  # "The zero-order-hold control signal u(tau)"
+  u_max: [10.0]    # N, "the torque motor limits implied force constraints of u in [-10, 10] N"
+initial_state:
+  mean: [0.0, 0.0, 0.0, 0.0]
+  covariance: {diagonal: [0.01, 0.01, 0.01, 0.01]}   # Sigma_0 = 1e-2 I (Table 3.6)
+measurement_noise: [0.001, 0.001, 0.001, 0.001]     # "very accurate, almost noise free"
+cost:
+  kind: saturating
+  width: 0.07      # m, "1/a ~ 0.07 m"
+  target: [0.0, null, null, 3.141592653589793]
+horizon:
+  initial: 2.5     # s, "T_init = 2.5 s = T_max": no growing horizon
+  max: 2.5
+policy:
+  kind: rbf
+  basis_functions: 100  # not given for the hardware: the simulated cart-pole's (Table C.1)
+random_rollouts:
+  count: 2         # "initialized with two trials of length T = 2.5 s each"
+  duration: 2.5
+policy_searches: 10  # the report needed 5 (7 trials in all); 10 leaves room
+model: {}
+optimizer:
+  policy_iterations: 120  # as tasks/cartpole.yaml
+  start_split: [theta]
+evaluation:
+  rollouts: 1000
+  duration: 2.5
+  distance_bins: [0.02, 0.05, 0.125]
+  success_distance: 0.02   # m: our choice, the 3 cm of Table 3.2 scaled to l = 0.125 m
+  failure_distance: 0.125  # m: farther than the pendulum's length
+  abort: {}
