@@ -20,7 +20,8 @@ PACKAGE = ROOT / "pilco_cli"
 # (``pilco_cli.record``, or ``pilco_cli.learn.__init__`` for a package's own file) or a package
 # (``pilco_cli.gp``: every module in it that no more specific entry names).
 LAYERS: tuple[tuple[str, ...], ...] = (
-    # the foundations: the version, user errors, JAX's configuration, the catalog of systems
+    # the foundations: the version, user errors, JAX's configuration, the catalog of systems,
+    # finding plug-in systems and Gymnasium environments
     (
         "pilco_cli.__init__",
         "pilco_cli.errors",
@@ -28,6 +29,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "pilco_cli.optimize",
         "pilco_cli.catalog",
         "pilco_cli.plugins",
+        "pilco_cli.environments",
     ),
     ("pilco_cli.spec",),  # task files
     ("pilco_cli.systems",),  # the simulators

@@ -232,7 +232,7 @@ def test_realtime_paces_each_interval() -> None:
     host, port = fake_server(script)
     session = RemoteSystem(get_system("cartpole"), address=(host, port)).open(None, 0.05)
     started = time.monotonic()
-    session.reset(np.zeros(4))
+    session.reset(np.zeros(4), 0)
     for _ in range(6):
         session.act(np.zeros(1))
     elapsed = time.monotonic() - started

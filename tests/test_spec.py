@@ -82,8 +82,12 @@ DEPARTURES = {
 }
 
 
+# The environments of issue 35 (Gymnasium, MuJoCo) are not the report's: tests/test_gymnasium.py.
+ENVIRONMENT_TASKS = {"gym-pendulum", "mujoco-inverted-pendulum", "mujoco-inverted-double-pendulum"}
+
+
 def test_every_shipped_task_is_checked_here() -> None:
-    assert {path.stem for path in TASK_FILES} == set(REPORT)
+    assert {path.stem for path in TASK_FILES} == set(REPORT) | ENVIRONMENT_TASKS
 
 
 @pytest.mark.parametrize("name", sorted(REPORT))

@@ -28,7 +28,7 @@ from pydantic import (
 from pilco_cli.catalog import CATALOG, Action, Parameter, SystemDescription
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.plugins import ENTRY_PATTERN, LoadedPlugin, load_plugin
-from pilco_cli.spec._base import FieldError, Number, PositiveNumber, SpecModel, spec_field
+from pilco_cli.spec._base import FieldError, Number, SpecModel, spec_field
 
 TASK_DIRECTORY = "task_directory"
 """Key of the validation context that holds the directory of the task file being read."""
@@ -49,14 +49,14 @@ class SystemModel(SpecModel):
         return {name: value for name, value in self.model_dump().items() if name != "kind"}
 
     @property
-    def actions(self) -> tuple[Action, ...]:
+    def actuators(self) -> tuple[Action, ...]:
         """The actuators with this model's options, in the order of ``control.u_max``."""
         return self.description.actions_with(self.parameter_values())
 
     @property
     def action_names(self) -> tuple[str, ...]:
         """Names of the actuators with this model's options (from its description)."""
-        return tuple(action.name for action in self.actions)
+        return tuple(action.name for action in self.actuators)
 
     @property
     def action_dim(self) -> int:
@@ -174,91 +174,8 @@ def plugin_directory(data: Mapping[str, Any], context: Mapping[str, Any] | None)
     return (base / path if isinstance(path, str) else base).resolve()
 
 
-def description_of(system: Any, context: Mapping[str, Any] | None) -> SystemDescription | None:
-    """The description of the raw ``system`` section of a task, or ``None`` if it names no
-    system the tool can load (validation then says what is wrong)."""
-    if not isinstance(system, Mapping):
-        return None
-    kind = system.get("kind")
-    if isinstance(kind, str) and kind in SYSTEM_MODELS:
-        return SYSTEM_MODELS[kind].catalog_entry
-    if kind == "socket":
-        return description_of(system.get("describes"), context)
-    entry, path = system.get("entry"), system.get("path")
-    if kind != "python" or not isinstance(entry, str) or not isinstance(path, str | None):
-        return None
-    try:
-        return load_plugin(entry, plugin_directory(system, context)).description
-    except PilcoUserError:
-        return None
-
-
 DescribedSystemSpec = Annotated[
     Union[(*SYSTEM_MODELS.values(), PythonSystem)],  # type: ignore[valid-type]
     Field(discriminator="kind"),
 ]
 """A system the tool can describe (and simulate): a shipped kind or a plug-in."""
-
-_ADDRESS = r"^[A-Za-z0-9_.:\-\[\]]+:[0-9]{1,5}$"
-
-
-class SocketSystem(SystemModel):
-    """A system driven over a line-delimited JSON protocol (``docs/socket-systems.md``): a TCP
-    server, or a program started by the tool and spoken to on its stdin and stdout."""
-
-    kind: Literal["socket"] = spec_field(description="System kind.")
-    address: Annotated[str, Strict(), Field(pattern=_ADDRESS)] | None = spec_field(
-        None,
-        description="host:port of the system's TCP server (`pilco serve-system ... --port`). "
-        "Exactly one of address and command.",
-    )
-    command: tuple[Annotated[str, Strict(), Field(min_length=1)], ...] | None = spec_field(
-        None,
-        description="A program (with its arguments) that speaks the protocol on its stdin and "
-        "stdout, started for each batch of rollouts in the directory `path`.",
-        min_length=1,
-    )
-    path: Annotated[str, Strict()] | None = spec_field(
-        None,
-        description="Working directory of `command`, relative to the task file; the resolved "
-        "task holds it as an absolute path. Default: the directory of the task file.",
-    )
-    timeout: PositiveNumber = spec_field(
-        10.0,
-        description="Longest wait for each reply of the system; a longer wait is an error, and "
-        "the run stays resumable from its last complete trial.",
-        unit="s",
-    )
-    describes: DescribedSystemSpec = spec_field(
-        description="The system's facts: states, actions, parameters, tip distance and cost, as "
-        "a shipped kind or a plug-in (`kind` and its parameters). Its dynamics are the real "
-        "system's."
-    )
-
-    @model_validator(mode="before")
-    @classmethod
-    def _absolute_path(cls, data: Any, info: ValidationInfo) -> Any:
-        if isinstance(data, Mapping) and data.get("kind") == "socket" and data.get("command"):
-            return {**data, "path": str(plugin_directory(data, info.context))}
-        return data
-
-    @model_validator(mode="after")
-    def _one_channel(self) -> SocketSystem:
-        if (self.address is None) == (self.command is None):
-            raise FieldError(
-                "address", "give exactly one of address and command", "e.g. address: 127.0.0.1:5555"
-            )
-        return self
-
-    @property
-    def description(self) -> SystemDescription:
-        return self.describes.description
-
-    def parameter_values(self) -> dict[str, Any]:
-        return self.describes.parameter_values()
-
-
-SystemSpec = Annotated[
-    Union[(*SYSTEM_MODELS.values(), PythonSystem, SocketSystem)],  # type: ignore[valid-type]
-    Field(discriminator="kind"),
-]

@@ -16,6 +16,7 @@ from typing import Annotated, Any, TypeVar
 from pydantic import AfterValidator, Field, ValidationInfo, model_validator
 
 from pilco_cli.catalog import StateLayout
+from pilco_cli.environments import environment_facts
 from pilco_cli.spec._base import (
     FieldError,
     NonNegativeNumber,
@@ -25,6 +26,7 @@ from pilco_cli.spec._base import (
     TrialCount,
     spec_field,
 )
+from pilco_cli.spec.external_systems import SystemSpec, description_of
 from pilco_cli.spec.limits import (
     LIMITS_DOC,
     MAX_NAME_BYTES,
@@ -45,7 +47,6 @@ from pilco_cli.spec.sections import (
     PolicySpec,
     RandomRolloutsSpec,
 )
-from pilco_cli.spec.system_params import SystemSpec, description_of
 from pilco_cli.spec.units import duration_to_steps
 
 ParamsT = TypeVar("ParamsT")
@@ -93,7 +94,7 @@ class Task(SpecModel):
     system: SystemSpec = spec_field(description="The dynamic system and its parameters.")
     dt: PositiveNumber = spec_field(
         description="Time discretisation Delta_t: control decisions and measurements every dt "
-        "(eq. 3.34).",
+        "(eq. 3.34). Default for a Gymnasium environment: its own (and no other is allowed).",
         unit="s",
     )
     control: ControlSpec = spec_field(description="Control signal settings.")
@@ -134,6 +135,8 @@ class Task(SpecModel):
         layout = description.layout
         filled = dict(data)
         system = filled["system"]
+        if system.get("kind") == "gymnasium" and "dt" not in filled:
+            filled["dt"] = environment_facts(system["id"], system.get("make", {})).dt
         # A system over a socket measures its own states: the tool adds no noise of its own.
         noise = 0.0 if system.get("kind") == "socket" else DEFAULT_MEASUREMENT_NOISE_STD
         filled.setdefault("measurement_noise", [noise] * layout.state_dim)
@@ -171,7 +174,13 @@ class Task(SpecModel):
                 "initial_state.covariance",
                 f"has {self.initial_state.covariance.dim} rows, {state}",
             )
-        actuators = self.system.actions
+        if self.system.kind == "gymnasium" and self.dt != self.system.facts.dt:
+            raise FieldError(
+                "dt",
+                f"{self.dt:g} s is not the environment's {self.system.facts.dt:g} s per step",
+                "leave dt out: it comes from the environment",
+            )
+        actuators = self.system.actuators
         if len(self.control.u_max) != len(actuators):
             names = ", ".join(action.name for action in actuators)
             raise FieldError(

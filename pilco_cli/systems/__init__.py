@@ -43,6 +43,18 @@ def system_of(spec: Any, hold: str = "zero_order") -> System:
     python``), checked with the task's parameters."""
     if spec.kind == "socket":
         return _remote_system(spec, hold)
+    if spec.kind == "gymnasium":
+        if hold != "zero_order":
+            raise PilcoUserError(
+                "a Gymnasium environment takes one action per step",
+                "control.hold",
+                "use control.hold: zero_order",
+            )
+        from pilco_cli.systems.gym import GymSystem  # imports nothing of Gymnasium itself
+
+        system = GymSystem(spec)
+        system.check()
+        return system
     if spec.kind != "python":
         return get_system(spec.kind)
     system = plugin_system(spec.plugin, spec.parameter_values(), "system")

@@ -7,11 +7,13 @@ interval dt (zero-order hold: the system holds it) and returns the state measure
 ``close`` ends the session. :func:`drive` runs the rollouts of a batch one after another through
 one session, with the same contract as the batched simulation
 (:func:`pilco_cli.systems.integrate.simulate`): the same :class:`Rollouts`, the same abort test,
-and the task's measurement noise added to what the system measures.
+and the task's measurement noise added to what the system measures. A rollout the system ends
+itself (``act`` says so) counts as aborted there.
 
-The facts of an external system (its states, actions, tip distance and cost geometry) are those of
-the system it ``describes``: a shipped kind or a plug-in, given in the task. Its dynamics are
-whatever the real system does.
+The facts of an external system (its states, actions, tip distance and cost geometry) are its
+own (a Gymnasium environment's, from the task) or those of a system it describes
+(:class:`DescribedExternalSystem`: a rig over a socket, described as a shipped kind or a
+plug-in). Its dynamics are whatever the real system does.
 """
 
 from __future__ import annotations
@@ -27,13 +29,15 @@ from pilco_cli.systems.base import CostGeometry, System
 class Session(Protocol):
     """One connection to an external system, for the rollouts of one batch."""
 
-    def reset(self, start: np.ndarray) -> np.ndarray:
-        """Start a rollout near ``start`` (D,) (the system may not be able to set it exactly)
-        and return the measured start state (D,)."""
+    def reset(self, start: np.ndarray, seed: int) -> np.ndarray:
+        """Start a rollout near ``start`` (D,) (the system may not be able to set it exactly;
+        ``seed`` seeds whatever randomness its own reset has) and return the measured start
+        state (D,)."""
         ...
 
-    def act(self, action: np.ndarray) -> np.ndarray:
-        """Apply ``action`` (F,) for one interval and return the state (D,) measured at its end."""
+    def act(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
+        """Apply ``action`` (F,) for one interval; the state (D,) measured at its end, and
+        whether the system ended the rollout there (a fallen pole, a safety stop)."""
         ...
 
     def close(self) -> None:
@@ -42,7 +46,17 @@ class Session(Protocol):
 
 
 class ExternalSystem(System):
-    """A system driven through a :class:`Session`; its facts are those of ``described``."""
+    """A system driven through a :class:`Session` (a subclass implements :meth:`open`, and the
+    tip distance and cost geometry of a :class:`System`)."""
+
+    def open(self, params: Any, dt: float) -> Session:
+        """A new session with the system, whose control interval is ``dt`` (s)."""
+        raise NotImplementedError
+
+
+class DescribedExternalSystem(ExternalSystem):
+    """An external system whose facts (description, parameters, tip distance, cost geometry)
+    are those of a system the tool knows, ``described``."""
 
     def __init__(self, described: System) -> None:
         self.described = described
@@ -63,10 +77,6 @@ class ExternalSystem(System):
     @property
     def params_type(self) -> type:  # type: ignore[override]
         return self.described.params_type
-
-    def open(self, params: Any, dt: float) -> Session:
-        """A new session with the system, whose control interval is ``dt`` (s)."""
-        raise NotImplementedError
 
     def tip_distance(self, state: np.ndarray, params: Any) -> np.ndarray:
         return self.described.tip_distance(state, params)
@@ -103,7 +113,7 @@ def drive(
     session = system.open(params, dt)
     try:
         for b in range(batch):
-            x = session.reset(x0[b])
+            x = session.reset(x0[b], int(rng.integers(2**63)))
             states[b, 0], observed[b, 0] = x, measured(x)
             if abort is not None and abort(x[None])[0]:
                 aborted[b] = True
@@ -112,11 +122,11 @@ def drive(
                 u = np.asarray(controller(observed[b, t][None].copy(), t), dtype=np.float64)
                 if u.shape != (1, width):
                     raise ValueError(f"controller returned shape {u.shape}, not {(1, width)}")
-                x = session.act(u[0])
+                x, ended = session.act(u[0])
                 actions[b, t], states[b, t + 1] = u[0], x
                 observed[b, t + 1] = measured(x)
                 length[b] += 1
-                if abort is not None and abort(x[None])[0]:
+                if ended or (abort is not None and abort(x[None])[0]):
                     aborted[b] = True
                     break
     finally:

@@ -9,7 +9,8 @@ ended by ``\\n``. The tool sends, the system answers each message with one line:
   system's control interval (it must be the task's ``dt``) and whether the tool must pace the
   interaction in real time.
 - ``{"op": "act", "action": [u...]}``: hold the action for one interval. The reply
-  ``{"state": [...]}`` is the state measured dt later.
+  ``{"state": [...]}`` is the state measured dt later; ``"done": true`` in it ends the rollout
+  there (a safety stop), which then counts as aborted.
 - ``{"op": "close"}``: end the session. The reply is ``{"closed": true}``.
 
 A reply ``{"error": "..."}`` says that the system refused a message. A timeout, a closed
@@ -37,14 +38,14 @@ import numpy as np
 
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.systems.base import System
-from pilco_cli.systems.external import ExternalSystem
+from pilco_cli.systems.external import DescribedExternalSystem
 
 MAX_LINE_BYTES = 1 << 20
 CONNECT_FIX = "start the system's server (pilco serve-system TASK.yaml --port PORT) or check "
 CONNECT_FIX += "system.address"
 
 
-class RemoteSystem(ExternalSystem):
+class RemoteSystem(DescribedExternalSystem):
     """The system at a TCP ``address`` (``(host, port)``) or behind a ``command``'s stdin and
     stdout (started in ``directory``); its facts are those of ``described``."""
 
@@ -87,7 +88,7 @@ class RemoteSession:
         self._realtime = False
         self._due = 0.0
 
-    def reset(self, start: np.ndarray) -> np.ndarray:
+    def reset(self, start: np.ndarray, seed: int = 0) -> np.ndarray:
         reply = self._ask({"op": "reset", "state": [float(v) for v in start]}, "reset")
         dt = reply.get("dt", self._dt)
         if not isinstance(dt, int | float) or not math.isclose(dt, self._dt, rel_tol=1e-9):
@@ -102,12 +103,15 @@ class RemoteSession:
         self._due = time.monotonic() + self._dt
         return self._state(reply, "reset")
 
-    def act(self, action: np.ndarray) -> np.ndarray:
+    def act(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
         if self._realtime:
             time.sleep(max(0.0, self._due - time.monotonic()))
             self._due = max(self._due + self._dt, time.monotonic())
         reply = self._ask({"op": "act", "action": [float(v) for v in action]}, "act")
-        return self._state(reply, "act")
+        done = reply.get("done", False)
+        if not isinstance(done, bool):
+            raise self._malformed("act", reply, "'done' true or false")
+        return self._state(reply, "act"), done
 
     def close(self) -> None:
         try:
