@@ -15,7 +15,8 @@ A thin layer over the command line, so that a benchmark is exactly what a user's
    (median, interquartile range, minimum and maximum over seeds, the report's row beside ours)
    and `learning_curves.png`;
 3. `pilco report --animate` of the first complete seed's run into `benchmarks/results/NAME/seed-S/`
-   (the figures of Figures 3.14-3.16, the run's learning curve and an animation).
+   (the figures of Figures 3.14-3.16, the run's learning curve and an animation, for a system
+   the tool can draw).
 
 `benchmarks/notes/NAME.md`, where it exists, is appended to `summary.md`: how the settings were
 chosen and what the seeds showed. NAME defaults to the task's name. Benchmarks committed before
@@ -93,7 +94,9 @@ def main() -> None:
         first = min(complete, key=lambda run: (run["variant"], run["seed"]))
         figures = results / f"{first['variant']}-seed-{first['seed']}"
         shutil.rmtree(figures, ignore_errors=True)
-        pilco("report", str(sweep_dir / first["directory"]), "--animate", "--out", str(figures))
+        run_dir = str(sweep_dir / first["directory"])
+        if pilco("report", run_dir, "--animate", "--out", str(figures)) != 0:
+            pilco("report", run_dir, "--out", str(figures))  # a system it cannot draw
     notes = NOTES / f"{name}.md"
     if notes.exists():
         summary = results / "summary.md"

@@ -35,16 +35,23 @@ from pilco_cli.costs import CostModel
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.spec import load_task, parse_task
 from pilco_cli.store import RunDirectory
-from pilco_cli.systems import get_system, step
+from pilco_cli.systems import get_system, step, system_of
 
 ROOT = Path(__file__).resolve().parents[1]
-TASKS = sorted((ROOT / "tasks").glob("*.yaml"))
+# The shipped tasks the tool draws: its own systems, also behind a socket (a Gymnasium
+# environment has no drawing).
+TASKS = [
+    path
+    for path in sorted((ROOT / "tasks").glob("*.yaml"))
+    if yaml.safe_load(path.read_text())["system"]["kind"] in (*SYSTEM_KINDS, "socket")
+]
 TASK_OF_KIND = {kind: ROOT / "tasks" / f"{kind}.yaml" for kind in SYSTEM_KINDS}
 
 
 def _system_of(task_path: Path):
     task = load_task(task_path)
-    system = get_system(task.system.kind)
+    system = system_of(task.system)
+    system = getattr(system, "described", system)  # a system over a socket: what it describes
     return task, system, task.system_params(system.params_type)
 
 
