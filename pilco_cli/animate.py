@@ -247,10 +247,22 @@ def drawing_of(system: Any) -> SystemDrawing:
     sketch = getattr(system, "sketch", None)
     if not callable(sketch):
         raise PilcoUserError(
-            f"the {system.kind} plug-in cannot be drawn: it has no sketch(states, params)",
-            fix="implement sketch to animate it (docs/plugins.md), or report without --animate",
+            f"the {system.kind} cannot be drawn: it has no sketch(states, params)",
+            fix="report without --animate (a plug-in can implement sketch: docs/plugins.md)",
         )
-    return SystemDrawing(lambda states, params: {"side": sketch(states, params)}, ("side",), _bare)
+
+    def shapes(states: np.ndarray, params: Any) -> Shapes:
+        parts = sketch(states, params)
+        if not isinstance(parts, dict) or "tip" not in parts:
+            raise PilcoUserError(
+                f"the {system.kind}'s sketch has no 'tip' part",
+                fix="return a dict of parts with a 'tip' (points (..., 1, 2)): docs/plugins.md",
+            )
+        return {
+            "side": {name: np.asarray(points, dtype=np.float64) for name, points in parts.items()}
+        }
+
+    return SystemDrawing(shapes, ("side",), _bare)
 
 
 def _bare(ax: Any, view: str, context: Any) -> None:

@@ -129,7 +129,8 @@ def _load_task(path: Path) -> Task:
     try:
         system_of(task.system, task.control.hold)
     except PilcoUserError as error:
-        raise PilcoUserError(error.what, f"{path}: {error.where}", error.fix) from None
+        where = f"{path}: {error.where}" if error.where else str(path)
+        raise PilcoUserError(error.what, where, error.fix) from None
     return task
 
 
@@ -403,6 +404,16 @@ def sweep(
     swept = parse_grid(grid or [])
     task = _load_task(task_file)
     variants = resolve_variants(task, fixed, swept, str(task_file))
+    for variant in variants:
+        system = variant.task.system if variant.task is not None else None
+        if system is not None and system.kind == "socket" and system.address is not None:
+            raise PilcoUserError(
+                f"a sweep runs several runs at once, and the system at {system.address} serves "
+                "one connection at a time",
+                f"{task_file}: system.address",
+                "give the system as a command, a server of its own per session "
+                "(docs/socket-systems.md)",
+            )
     if all(v.error is not None for v in variants):
         raise PilcoUserError(variants[0].error or "no valid variant")
     sweep_dir = out if out is not None else SWEEPS_ROOT / task.name
@@ -466,7 +477,9 @@ def serve_system(
     task = _load_task(task_file)
     new_rig = rig_factory(task, delay=delay, realtime=realtime, seed=seed)
     if stdio:
-        serve_stream(new_rig(), sys.stdin.buffer, sys.stdout.buffer)
+        protocol = sys.stdout.buffer
+        sys.stdout = sys.stderr  # what a plug-in prints must not corrupt the protocol
+        serve_stream(new_rig(), sys.stdin.buffer, protocol)
         return
 
     def listening(address: str, bound: int) -> None:
@@ -481,11 +494,6 @@ def serve_system(
         serve_tcp(new_rig, host, port, listening)
     except KeyboardInterrupt:
         typer.echo("stopped", err=True)
-    except OSError as error:
-        raise PilcoUserError(
-            f"cannot listen on {host}:{port}: {error.strerror or error}",
-            fix="choose another --port or --host",
-        ) from None
 
 
 @app.command()

@@ -79,14 +79,17 @@ def _make(env_id: str, make: Mapping[str, Any]) -> Any:
     try:
         return gymnasium.make(env_id, max_episode_steps=UNLIMITED_STEPS, **dict(make))
     except gymnasium.error.Error as error:
-        raise PilcoUserError(f"Gymnasium cannot make {env_id!r}: {error}") from None
+        raise PilcoUserError(
+            f"Gymnasium cannot make {env_id!r}: {error}",
+            fix="check system.id (gymnasium.pprint_registry() lists the ids)",
+        ) from None
     except ModuleNotFoundError as error:
         raise PilcoUserError(
             f"environment {env_id!r} needs the module {error.name!r}, which is not installed",
             fix=INSTALL_FIX + " (MuJoCo's environments need gymnasium[mujoco])",
         ) from None
-    except (TypeError, ValueError) as error:
+    except Exception as error:  # the environment's own code: any error is about the environment
         raise PilcoUserError(
-            f"Gymnasium cannot make {env_id!r} with {dict(make)}: {error}",
-            fix="check system.make: the keyword arguments of the environment",
+            f"Gymnasium cannot make {env_id!r} with {dict(make)} ({type(error).__name__}: {error})",
+            fix="check system.id and system.make (the keyword arguments of the environment)",
         ) from None

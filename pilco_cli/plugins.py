@@ -28,7 +28,7 @@ from typing import Any, NamedTuple
 from pilco_cli.catalog import CATALOG, SystemDescription
 from pilco_cli.errors import PilcoUserError
 
-__all__ = ["ENTRY_PATTERN", "LoadedPlugin", "load_plugin"]
+__all__ = ["ENTRY_PATTERN", "LoadedPlugin", "brief", "load_plugin"]
 
 ENTRY_PATTERN = r"^[A-Za-z_][A-Za-z0-9_]*(\.[A-Za-z_][A-Za-z0-9_]*)*:[A-Za-z_][A-Za-z0-9_]*$"
 _ENTRY = re.compile(ENTRY_PATTERN)
@@ -65,12 +65,20 @@ def _load(entry: str, path: Path | None) -> LoadedPlugin:
     if not _ENTRY.match(entry):
         raise PilcoUserError(f"{entry!r} is not a plug-in entry", fix=ENTRY_FORM)
     module_name, attribute = entry.split(":")
+    path = None if path is None else path.resolve()
     if path is not None and not path.is_dir():
         raise PilcoUserError(
             f"the plug-in directory {str(path)!r} does not exist",
             fix="set system.path to the directory that holds the plug-in's module",
         )
     module = _import(module_name, path)
+    origin = getattr(module, "__file__", None)
+    if path is not None and origin is not None and not Path(origin).resolve().is_relative_to(path):
+        raise PilcoUserError(
+            f"plug-in module {module_name!r} is already loaded from {origin}, not from "
+            f"{str(path)!r}",
+            fix="give the plug-ins different module names: Python imports a name only once",
+        )
     if not hasattr(module, attribute):
         raise PilcoUserError(
             f"module {module_name!r} ({_origin(module)}) has no attribute {attribute!r}",
@@ -82,7 +90,7 @@ def _load(entry: str, path: Path | None) -> LoadedPlugin:
             system = system()
         except Exception as error:
             raise PilcoUserError(
-                f"plug-in class {entry} cannot be made without arguments ({_brief(error)})",
+                f"plug-in class {entry} cannot be made without arguments ({brief(error)})",
                 fix="give every argument of its constructor a default, or name an instance",
             ) from None
     description = getattr(system, "catalog_entry", None)
@@ -124,12 +132,14 @@ def _import(module_name: str, path: Path | None) -> Any:
 
 def _raised(module_name: str, error: BaseException) -> PilcoUserError:
     return PilcoUserError(
-        f"importing plug-in module {module_name!r} raised {_brief(error)}",
+        f"importing plug-in module {module_name!r} raised {brief(error)}",
         fix="fix the module; `python -c 'import " + module_name + "'` shows the traceback",
     )
 
 
-def _brief(error: BaseException) -> str:
+def brief(error: BaseException) -> str:
+    """``Type: message`` of an error raised by a plug-in's code, on one line of at most 160
+    characters of message."""
     text = " ".join(str(error).split())
     text = text if len(text) <= 160 else text[:157] + "..."
     return f"{type(error).__name__}: {text}" if text else type(error).__name__

@@ -268,3 +268,34 @@ def test_a_discrete_plugin_refuses_first_order_hold(tmp_path: Path) -> None:
     path.write_text(yaml.safe_dump(data))
     with pytest.raises(PilcoUserError, match=r"control\.hold: the wheel steps discretely"):
         build_context(load_task(path))
+
+
+def test_two_plugins_of_one_module_name_are_refused(tmp_path: Path, capsys) -> None:
+    module = f"plugin_{uuid.uuid4().hex}"
+    paths = []
+    for folder in ("a", "b"):
+        (tmp_path / folder).mkdir()
+        path, _ = plugin_task(tmp_path / folder, GOOD, {})
+        (tmp_path / folder / next((tmp_path / folder).glob("plugin_*.py")).name).rename(
+            tmp_path / folder / f"{module}.py"
+        )
+        data = yaml.safe_load(path.read_text())
+        data["system"]["entry"] = f"{module}:Wheel"
+        path.write_text(yaml.safe_dump(data))
+        paths.append(str(path))
+    assert main(["validate", *paths]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and err[0].startswith(f"pilco: error: {paths[1]}: system.entry"), err
+    assert "is already loaded from" in err[0]
+
+
+def test_a_sketch_without_a_tip_is_one_line() -> None:
+    from pilco_cli.animate import drawing_of
+
+    class Sketchy(example_system()[1].__class__):
+        def sketch(self, states, params):
+            return {"links": np.zeros((*states.shape[:-1], 2, 2))}
+
+    drawing = drawing_of(Sketchy())
+    with pytest.raises(PilcoUserError, match="sketch has no 'tip' part"):
+        drawing.shapes(np.zeros((3, 2)), example_system()[2])

@@ -108,7 +108,7 @@ def test_the_rig_applies_each_action_late_and_clips_it() -> None:
         start_mean=np.zeros(4),
         start_cov=np.eye(4),
         delay=0.02,
-        rng=np.random.default_rng(0),
+        seed=0,
     )
     start = [0.0, 0.1, 0.2, 0.3]
     assert rig.answer({"op": "reset", "state": start})["state"] == start
@@ -295,3 +295,69 @@ def test_learns_through_the_socket_and_resumes_after_a_dropped_connection(
         0.125 + 0.125 * np.cos(evaluation.states[:, -1, 3]),
     )
     assert np.mean(final_distance < 0.02) >= 0.8  # balanced at the end
+
+
+def test_the_rig_seeds_its_noise_from_each_reset() -> None:
+    def noisy_rig() -> SimulatedRig:
+        system = get_system("cartpole")
+        return SimulatedRig(
+            system,
+            system.default_params(),
+            dt=0.1,
+            noise_std=np.full(4, 0.1),
+            u_max=np.array([10.0]),
+            start_mean=np.zeros(4),
+            start_cov=np.eye(4),
+            seed=3,
+        )
+
+    def measured(rig: SimulatedRig, seed: int) -> list[float]:
+        return rig.answer({"op": "reset", "state": [0.0] * 4, "seed": seed})["state"]
+
+    rig = noisy_rig()
+    first, second = measured(rig, 1), measured(rig, 2)
+    assert first != second  # every rollout has noise of its own
+    assert measured(noisy_rig(), 2) == second  # and the same rollout the same noise
+
+
+def test_a_late_step_is_not_made_up_for() -> None:
+    from pilco_cli.systems.external import Pace
+
+    pace = Pace(0.05)
+    pace.start()
+    time.sleep(0.12)  # the first step comes more than two intervals late
+    pace.wait()
+    started = time.monotonic()
+    pace.wait()  # the next one still waits a full interval
+    assert time.monotonic() - started >= 0.05 - 1e-3
+
+
+@pytest.mark.parametrize(
+    ("change", "message"),
+    [
+        (lambda d: d["system"].update(address="127.0.0.1:70000"), "has no port 1 to 65535"),
+        (lambda d: d["system"].update(timeout=1e300), "system.timeout"),
+        (lambda d: d["control"].update(hold="first_order"), "holds each action itself"),
+    ],
+    ids=["port", "timeout", "hold"],
+)
+def test_bad_socket_tasks_are_one_line(tmp_path: Path, capsys, change, message: str) -> None:
+    path = write_task(tmp_path / "task.yaml", SOCKET_TASK, change)
+    assert main(["validate", str(path)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and message in err[0], err
+
+
+def test_serve_system_refuses_what_it_cannot_simulate(capsys) -> None:
+    for task in (SOCKET_TASK, ROOT / "tasks" / "gym-pendulum.yaml"):
+        assert main(["serve-system", str(task), "--stdio"]) == EXIT_BAD_INPUT
+        err = capsys.readouterr().err.splitlines()
+        assert len(err) == 1 and "is not one the tool simulates" in err[0], err
+
+
+def test_a_sweep_refuses_one_rig_for_several_runs(tmp_path: Path, capsys) -> None:
+    out = tmp_path / "sweep"
+    assert main(["sweep", str(SOCKET_TASK), "--seeds", "0-1", "--out", str(out)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.splitlines()
+    assert len(err) == 1 and "serves one connection at a time" in err[0], err
+    assert not out.exists()

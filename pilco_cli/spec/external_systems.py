@@ -61,7 +61,7 @@ class SocketSystem(SystemModel):
         description="Working directory of `command`, relative to the task file; the resolved "
         "task holds it as an absolute path. Default: the directory of the task file.",
     )
-    timeout: PositiveNumber = spec_field(
+    timeout: Annotated[float, Strict(), Field(gt=0, le=86400)] = spec_field(
         10.0,
         description="Longest wait for each reply of the system; a longer wait is an error, and "
         "the run stays resumable from its last complete trial.",
@@ -86,6 +86,8 @@ class SocketSystem(SystemModel):
             raise FieldError(
                 "address", "give exactly one of address and command", "e.g. address: 127.0.0.1:5555"
             )
+        if self.address is not None and not 1 <= int(self.address.rsplit(":", 1)[1]) <= 65535:
+            raise FieldError("address", f"{self.address!r} has no port 1 to 65535")
         return self
 
     @property

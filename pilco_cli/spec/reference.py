@@ -78,9 +78,12 @@ def _row(path: str, field: FieldInfo, extra: str = "") -> str:
     return "| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |"
 
 
+NOT_DURATIONS = ("dt", "system.timeout")  # in seconds, but not durations of a number of steps
+
+
 def _bound_text(path: str, field: FieldInfo) -> str:
     """The field's upper limit as a sentence ("At most 1000."), or ""."""
-    if field_unit(field) == "s" and path != "dt":
+    if field_unit(field) == "s" and path not in NOT_DURATIONS:
         return f"1 to {MAX_STEPS} steps."
     bounds = [getattr(item, "le", None) for item in _constraints(field)]
     bounds = [bound for bound in bounds if bound is not None]
@@ -134,7 +137,7 @@ def _flatten(
         return
     unit = field_unit(field) if field else None
     value = _compact(data)
-    if unit == "s" and keys not in (("dt",), ("system", "timeout")):  # durations in steps
+    if unit == "s" and ".".join(keys) not in NOT_DURATIONS:
         value = f"{value} ({task.steps(data)} steps)"
     rows.append((".".join(keys), value, unit or ""))
 

@@ -147,9 +147,9 @@ class PythonSystem(SystemModel):
                 known = ", ".join(loaded.description.defaults()) or "none"
                 message = f"is not a parameter of the {loaded.description.kind} (its own: {known})"
             raise FieldError(f"params.{name}", message) from None
-        resolved = self.model_copy(update={"params": checked.parameter_values()})
-        resolved._plugin = loaded
-        return resolved
+        self.__dict__["params"] = checked.parameter_values()  # resolved: every default filled
+        self._plugin = loaded
+        return self
 
     @property
     def plugin(self) -> LoadedPlugin:

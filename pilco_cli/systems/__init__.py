@@ -3,9 +3,9 @@ the cart-pole, Pendubot, cart-double pendulum and robotic unicycle, and their ba
 
 ``get_system(kind)`` returns the :class:`System` of a kind in
 :data:`pilco_cli.catalog.SYSTEM_KINDS`; its facts (state, actuators, parameters) are its catalog
-entry, ``System.catalog_entry``. ``system_of(task.system)`` returns the system a task names, a
-shipped one, a checked plug-in (:mod:`pilco_cli.systems.plugin`) or a system over a socket
-(:mod:`pilco_cli.systems.remote`).
+entry, ``System.catalog_entry``. ``system_of(task.system)`` returns the system a task names: a
+shipped one, a checked plug-in (:mod:`pilco_cli.systems.plugin`), a system over a socket
+(:mod:`pilco_cli.systems.remote`) or a Gymnasium environment (:mod:`pilco_cli.systems.gym`).
 :mod:`pilco_cli.systems.integrate` steps and simulates any of them.
 """
 
@@ -19,6 +19,7 @@ from pilco_cli.errors import PilcoUserError
 from pilco_cli.systems.base import CostGeometry, System
 from pilco_cli.systems.cartdouble import CartDouble, CartDoubleParams
 from pilco_cli.systems.cartpole import CartPole, CartPoleParams
+from pilco_cli.systems.external import ExternalSystem
 from pilco_cli.systems.integrate import Rollouts, simulate, step
 from pilco_cli.systems.pendubot import Pendubot, PendubotParams
 from pilco_cli.systems.plugin import plugin_system
@@ -39,41 +40,32 @@ def get_system(kind: str) -> System:
 
 def system_of(spec: Any, hold: str = "zero_order") -> System:
     """The system of a task's validated ``system`` section, to be driven under ``hold``
-    (``control.hold``): the shipped system of its kind, or the plug-in it names (``kind:
-    python``), checked with the task's parameters."""
+    (``control.hold``): the shipped system of its kind, the plug-in it names (``kind: python``,
+    checked with the task's parameters), a system over a socket or a Gymnasium environment (read
+    once, to check the task's state locations). A discrete or external system takes zero-order
+    hold only."""
     if spec.kind == "socket":
-        return _remote_system(spec, hold)
-    if spec.kind == "gymnasium":
-        if hold != "zero_order":
-            raise PilcoUserError(
-                "a Gymnasium environment takes one action per step",
-                "control.hold",
-                "use control.hold: zero_order",
-            )
+        system: System = _remote_system(spec)
+    elif spec.kind == "gymnasium":
         from pilco_cli.systems.gym import GymSystem  # imports nothing of Gymnasium itself
 
         system = GymSystem(spec)
         system.check()
-        return system
-    if spec.kind != "python":
+    elif spec.kind == "python":
+        system = plugin_system(spec.plugin, spec.parameter_values(), "system")
+    else:
         return get_system(spec.kind)
-    system = plugin_system(spec.plugin, spec.parameter_values(), "system")
-    if system.discrete and hold != "zero_order":
+    if hold != "zero_order" and (system.discrete or isinstance(system, ExternalSystem)):
+        how = "steps discretely" if system.discrete else "holds each action itself"
         raise PilcoUserError(
-            f"the {system.kind} steps discretely, one action per interval",
+            f"the {system.kind} {how}, one action per interval",
             "control.hold",
             "use control.hold: zero_order",
         )
     return system
 
 
-def _remote_system(spec: Any, hold: str) -> RemoteSystem:
-    if hold != "zero_order":
-        raise PilcoUserError(
-            "a system over a socket holds each action itself for one interval",
-            "control.hold",
-            "use control.hold: zero_order",
-        )
+def _remote_system(spec: Any) -> RemoteSystem:
     described = system_of(spec.describes)
     address = None
     if spec.address is not None:

@@ -1,5 +1,5 @@
 """Systems the tool cannot integrate but drives one control interval at a time: a real rig over a
-socket (:mod:`pilco_cli.systems.socket`), or any other source of measured states.
+socket (:mod:`pilco_cli.systems.remote`), a Gymnasium environment (:mod:`pilco_cli.systems.gym`).
 
 An :class:`ExternalSystem` opens a :class:`Session` for a batch of rollouts. The session's
 ``reset`` starts a rollout and returns the measured start state; ``act`` applies an action for one
@@ -18,6 +18,8 @@ plug-in). Its dynamics are whatever the real system does.
 
 from __future__ import annotations
 
+import math
+import time
 from collections.abc import Callable
 from typing import Any, Protocol
 
@@ -43,6 +45,32 @@ class Session(Protocol):
     def close(self) -> None:
         """End the session (also after an error)."""
         ...
+
+
+def finite_numbers(value: Any, count: int) -> bool:
+    """Whether ``value`` (parsed JSON) is a list of ``count`` finite numbers (no booleans)."""
+    return (
+        isinstance(value, list)
+        and len(value) == count
+        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
+        and all(math.isfinite(v) for v in value)
+    )
+
+
+class Pace:
+    """Real time, one interval dt after another: :meth:`start` at a rollout's start, then
+    :meth:`wait` before each step sleeps until one interval after the previous step (or the
+    start). A step that comes late is not made up for: the next interval starts from it."""
+
+    def __init__(self, dt: float) -> None:
+        self.dt, self.due = dt, 0.0
+
+    def start(self) -> None:
+        self.due = time.monotonic() + self.dt
+
+    def wait(self) -> None:
+        time.sleep(max(0.0, self.due - time.monotonic()))
+        self.due = max(self.due, time.monotonic()) + self.dt
 
 
 class ExternalSystem(System):

@@ -3,7 +3,8 @@
 :class:`GymSystem` reads PILCO's state from the environment as the task says (``states[i].read``:
 an entry of the observation, or an attribute path such as ``unwrapped.state[0]`` or MuJoCo's
 ``unwrapped.data.qpos[1]``), scales PILCO's actions into the environment's, and ends a rollout
-where the environment ends its episode (``terminated``), which then counts as aborted. With
+where the environment ends its episode (``terminated``, or ``truncated`` by a limit of its
+own: the tool lifts the time limit), which then counts as aborted. With
 ``start: task`` every rollout starts from the x_0 the tool drew from p(x_0): after the
 environment's own reset (seeded from the run), each state entry is written into its attribute
 path, and a MuJoCo environment recomputes its derived quantities (``set_state``). With
@@ -123,7 +124,12 @@ class GymSession:
         self.observation: Any = None
 
     def reset(self, start: np.ndarray, seed: int, probe: bool = False) -> np.ndarray:
-        self.observation, _ = self.env.reset(seed=seed % 2**32)
+        try:
+            self.observation, _ = self.env.reset(seed=seed % 2**32)
+        except Exception as error:  # the environment's own code
+            raise PilcoUserError(
+                f"{self.system.env_id}'s reset raised {type(error).__name__}: {error}", "system.id"
+            ) from None
         if self.system.start_from_task:
             if probe:
                 start = self._read()
@@ -132,7 +138,7 @@ class GymSession:
                 array = location.array(self.env, self.observation)
                 try:
                     array[location.index] = value
-                except (TypeError, IndexError, ValueError) as error:
+                except (TypeError, IndexError, KeyError, ValueError) as error:
                     raise PilcoUserError(
                         f"cannot write the start state into {location.text} ({error})",
                         f"system.states.{index}.read",
@@ -157,7 +163,7 @@ class GymSession:
         for index, location in enumerate(self.system.locations):
             try:
                 value = float(location.array(self.env, self.observation)[location.index])
-            except (AttributeError, TypeError, IndexError, ValueError) as error:
+            except (AttributeError, TypeError, IndexError, KeyError, ValueError) as error:
                 raise PilcoUserError(
                     f"{location.text} of {self.system.env_id} is not a number ({error})",
                     f"system.states.{index}.read",

@@ -16,7 +16,7 @@ from typing import Any
 import numpy as np
 
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.plugins import LoadedPlugin
+from pilco_cli.plugins import LoadedPlugin, brief
 from pilco_cli.systems.base import CostGeometry, System
 
 PROBE_BATCH = 3
@@ -44,7 +44,9 @@ def plugin_system(loaded: LoadedPlugin, values: Mapping[str, Any], where: str) -
     for method in ("tip_distance", "cost_geometry"):
         if getattr(cls, method) is getattr(System, method):
             raise PilcoUserError(f"plug-in {entry} does not implement {method}", where, _FIX)
-    if not system.discrete and not (np.isfinite(system.max_substep) and system.max_substep > 0):
+    substep = system.max_substep
+    number = isinstance(substep, int | float) and not isinstance(substep, bool)
+    if not system.discrete and not (number and np.isfinite(substep) and substep > 0):
         raise PilcoUserError(
             f"plug-in {entry}'s max_substep {system.max_substep!r} is not a positive number",
             where,
@@ -67,12 +69,17 @@ def check_behaviour(system: System, params: Any, name: str, where: str) -> None:
         try:
             return function(*args)
         except Exception as error:  # the plug-in's own code: any error is the plug-in's
-            raise PilcoUserError(
-                f"{name}'s {method} raised {type(error).__name__}: {error}", where, _FIX
-            ) from None
+            raise PilcoUserError(f"{name}'s {method} raised {brief(error)}", where, _FIX) from None
 
     def expect(method: str, result: Any, shape: tuple[int, ...], meaning: str) -> None:
-        array = np.asarray(result, dtype=np.float64)
+        try:
+            array = np.asarray(result, dtype=np.float64)
+        except (TypeError, ValueError):
+            raise PilcoUserError(
+                f"{name}'s {method} returned a {type(result).__name__}, not an array of numbers",
+                where,
+                _FIX,
+            ) from None
         if array.shape != shape:
             raise PilcoUserError(
                 f"{name}'s {method} returned shape {array.shape}, not {shape} ({meaning})",
@@ -93,7 +100,7 @@ def check_behaviour(system: System, params: Any, name: str, where: str) -> None:
     expect(method, called(method, dynamics, states[0], actions[0]), (d,), f"{d} state entries")
     distance = called("tip_distance", system.tip_distance, states, params)
     expect("tip_distance", distance, (PROBE_BATCH,), "one distance per state of a batch")
-    if np.any(np.asarray(distance) < 0):
+    if np.any(np.asarray(distance, dtype=np.float64) < 0):
         raise PilcoUserError(f"{name}'s tip_distance is negative", where, _FIX)
     geometry = called("cost_geometry", system.cost_geometry, params)
     if not isinstance(geometry, CostGeometry):
@@ -108,9 +115,14 @@ def check_behaviour(system: System, params: Any, name: str, where: str) -> None:
 
 def _check_geometry(geometry: CostGeometry, d: int, name: str, where: str) -> None:
     """The shapes of eqs. 3.36-3.38: A (k, D), indices into [x, sin A x, cos A x], C (m, |j|)."""
-    combinations = np.asarray(geometry.angle_combinations, dtype=np.float64)
-    matrix = np.asarray(geometry.C, dtype=np.float64)
-    indices = tuple(geometry.j_indices)
+    try:
+        combinations = np.asarray(geometry.angle_combinations, dtype=np.float64)
+        matrix = np.asarray(geometry.C, dtype=np.float64)
+        indices = tuple(geometry.j_indices)
+    except (TypeError, ValueError):
+        raise PilcoUserError(
+            f"{name}'s cost geometry holds something that is not an array of numbers", where, _FIX
+        ) from None
     problem = None
     if combinations.ndim != 2 or combinations.shape[1] != d:
         problem = f"angle_combinations has shape {combinations.shape}, not (k, {d})"

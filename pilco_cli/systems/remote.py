@@ -3,8 +3,9 @@
 The protocol (``docs/socket-systems.md``): every message is one JSON object on one line, UTF-8,
 ended by ``\\n``. The tool sends, the system answers each message with one line:
 
-- ``{"op": "reset", "state": [x0...]}``: start a rollout. The state is the start the tool drew
-  from p(x_0), which the system sets if it can. The reply is
+- ``{"op": "reset", "state": [x0...], "seed": 123}``: start a rollout. The state is the start the
+  tool drew from p(x_0), which the system sets if it can; the seed (from the run's) may seed the
+  system's own randomness for the rollout (a simulator's noise). The reply is
   ``{"state": [...], "dt": 0.1, "realtime": false}``: the measured start state, and optionally the
   system's control interval (it must be the task's ``dt``) and whether the tool must pace the
   interaction in real time.
@@ -20,6 +21,7 @@ so the run stays resumable from its last complete trial.
 
 In real time, the tool sends each ``act`` one interval dt after the previous one (after the
 ``reset`` for the first): the policy's own computing time is part of the interval, as on a rig.
+A step that comes late is not made up for by the next (:class:`pilco_cli.systems.external.Pace`).
 """
 
 from __future__ import annotations
@@ -38,7 +40,7 @@ import numpy as np
 
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.systems.base import System
-from pilco_cli.systems.external import DescribedExternalSystem
+from pilco_cli.systems.external import DescribedExternalSystem, Pace, finite_numbers
 
 MAX_LINE_BYTES = 1 << 20
 CONNECT_FIX = "start the system's server (pilco serve-system TASK.yaml --port PORT) or check "
@@ -86,10 +88,11 @@ class RemoteSession:
         self._channel, self._name = channel, name
         self._dim, self._width, self._dt, self._timeout = dim, width, dt, timeout
         self._realtime = False
-        self._due = 0.0
+        self._pace = Pace(dt)
 
     def reset(self, start: np.ndarray, seed: int = 0) -> np.ndarray:
-        reply = self._ask({"op": "reset", "state": [float(v) for v in start]}, "reset")
+        message = {"op": "reset", "state": [float(v) for v in start], "seed": int(seed)}
+        reply = self._ask(message, "reset")
         dt = reply.get("dt", self._dt)
         if not isinstance(dt, int | float) or not math.isclose(dt, self._dt, rel_tol=1e-9):
             raise self._error(
@@ -100,13 +103,12 @@ class RemoteSession:
         if not isinstance(realtime, bool):
             raise self._malformed("reset", reply, "'realtime' true or false")
         self._realtime = realtime
-        self._due = time.monotonic() + self._dt
+        self._pace.start()
         return self._state(reply, "reset")
 
     def act(self, action: np.ndarray) -> tuple[np.ndarray, bool]:
         if self._realtime:
-            time.sleep(max(0.0, self._due - time.monotonic()))
-            self._due = max(self._due + self._dt, time.monotonic())
+            self._pace.wait()
         reply = self._ask({"op": "act", "action": [float(v) for v in action]}, "act")
         done = reply.get("done", False)
         if not isinstance(done, bool):
@@ -150,12 +152,7 @@ class RemoteSession:
 
     def _state(self, reply: dict[str, Any], op: str) -> np.ndarray:
         state = reply.get("state")
-        if (
-            not isinstance(state, list)
-            or len(state) != self._dim
-            or not all(isinstance(v, int | float) and not isinstance(v, bool) for v in state)
-            or not all(math.isfinite(v) for v in state)
-        ):
+        if not finite_numbers(state, self._dim):
             raise self._malformed(op, reply, f"'state' a list of {self._dim} finite numbers")
         return np.asarray(state, dtype=np.float64)
 

@@ -5,7 +5,9 @@ the task's simulated system (its kind and parameters), measured with the task's 
 noise (the sensors), its actions clipped to ``control.u_max`` (the motor's limit) and applied
 ``delay`` seconds late (the amplifier and motor): over each interval the previous action acts
 for the first ``delay`` seconds, the new one for the rest. In real time it also takes dt of wall
-time per interval, as a rig does.
+time per interval, as a rig does. Its draws (the sensor noise, a start from p(x_0)) come from the
+server's seed and, where a ``reset`` carries one, the rollout's seed, so that every rollout of a
+run has noise of its own and a run is repeatable.
 
 :func:`serve_stream` serves one session on a pair of byte streams (stdin and stdout);
 :func:`serve_tcp` serves sessions on a TCP port, one connection at a time (a rig has one
@@ -16,13 +18,15 @@ from __future__ import annotations
 
 import json
 import socket
-import time
 from collections.abc import Callable
 from typing import Any, BinaryIO
 
 import numpy as np
 
+from pilco_cli.errors import PilcoUserError
+from pilco_cli.systems import system_of
 from pilco_cli.systems.base import System
+from pilco_cli.systems.external import ExternalSystem, Pace, finite_numbers
 from pilco_cli.systems.integrate import step
 
 
@@ -41,17 +45,18 @@ class SimulatedRig:
         start_cov: np.ndarray,
         delay: float = 0.0,
         realtime: bool = False,
-        rng: np.random.Generator,
+        seed: int = 0,
     ) -> None:
         if not 0.0 <= delay < dt:
             raise ValueError(f"the delay {delay} s must lie in [0, dt = {dt} s)")
         self.system, self.params, self.dt, self.delay = system, params, dt, delay
         self.noise_std, self.u_max = np.asarray(noise_std), np.asarray(u_max)
         self.start_mean, self.start_cov = np.asarray(start_mean), np.asarray(start_cov)
-        self.realtime, self.rng = realtime, rng
+        self.realtime, self.seed = realtime, seed
+        self.rng = np.random.default_rng(seed)
         self.state: np.ndarray | None = None
         self.previous = np.zeros(self.u_max.shape)
-        self._due = 0.0
+        self._pace = Pace(dt)
 
     def answer(self, message: Any) -> dict[str, Any]:
         """The reply to one message of the protocol."""
@@ -61,6 +66,9 @@ class SimulatedRig:
             self.state = None
             return {"closed": True}
         if message["op"] == "reset":
+            seed = message.get("seed")
+            if isinstance(seed, int) and not isinstance(seed, bool) and seed >= 0:
+                self.rng = np.random.default_rng([self.seed, seed])
             return self._reset(message.get("state"))
         return self._act(message.get("action"))
 
@@ -68,18 +76,18 @@ class SimulatedRig:
         dim = self.start_mean.size
         if requested is None:
             self.state = self.rng.multivariate_normal(self.start_mean, self.start_cov)
-        elif _numbers(requested, dim):
+        elif finite_numbers(requested, dim):
             self.state = np.asarray(requested, dtype=np.float64)
         else:
             return {"error": f"reset's state must be null or a list of {dim} numbers"}
         self.previous = np.zeros(self.u_max.shape)
-        self._due = time.monotonic() + self.dt
+        self._pace.start()
         return {"state": self._measured(), "dt": self.dt, "realtime": self.realtime}
 
     def _act(self, action: Any) -> dict[str, Any]:
         if self.state is None:
             return {"error": "act before reset"}
-        if not _numbers(action, self.u_max.size):
+        if not finite_numbers(action, self.u_max.size):
             return {"error": f"act's action must be a list of {self.u_max.size} numbers"}
         u = np.clip(np.asarray(action, dtype=np.float64), -self.u_max, self.u_max)
         x = self.state
@@ -88,22 +96,12 @@ class SimulatedRig:
         self.state = step(self.system, self.params, x, u, self.dt - self.delay)
         self.previous = u
         if self.realtime:
-            time.sleep(max(0.0, self._due - time.monotonic()))
-            self._due = max(self._due + self.dt, time.monotonic())
+            self._pace.wait()
         return {"state": self._measured()}
 
     def _measured(self) -> list[float]:
         noise = self.noise_std * self.rng.standard_normal(self.state.shape)
         return [float(v) for v in self.state + noise]
-
-
-def _numbers(value: Any, count: int) -> bool:
-    return (
-        isinstance(value, list)
-        and len(value) == count
-        and all(isinstance(v, int | float) and not isinstance(v, bool) for v in value)
-        and bool(np.all(np.isfinite(value)))
-    )
 
 
 def serve_stream(rig: SimulatedRig, reader: BinaryIO, writer: BinaryIO) -> None:
@@ -125,44 +123,54 @@ def serve_tcp(
     host: str,
     port: int,
     on_listening: Callable[[str, int], None],
-    on_session: Callable[[str], None] = lambda peer: None,
+    idle_timeout: float = 600.0,
 ) -> None:
     """Serve sessions on ``host:port`` (0: a free port), one connection at a time, each with
-    ``new_rig()``; ``on_listening(host, port)`` once the port is open. Runs until interrupted."""
-    with socket.create_server((host, port)) as server:
+    ``new_rig()``; ``on_listening(host, port)`` once the port is open. A client silent for
+    ``idle_timeout`` s is dropped, so that one that vanished does not hold the rig. Runs until
+    interrupted; a port it cannot open is a :class:`PilcoUserError`."""
+    try:
+        server = socket.create_server((host, port))
+    except OSError as error:
+        raise PilcoUserError(
+            f"cannot listen on {host}:{port}: {error.strerror or error}",
+            fix="choose another --port or --host",
+        ) from None
+    with server:
         on_listening(*server.getsockname()[:2])
         while True:
-            connection, peer = server.accept()
-            on_session(f"{peer[0]}:{peer[1]}")
+            connection, _ = server.accept()
+            connection.settimeout(idle_timeout)
             with connection, connection.makefile("rb") as reader:
                 with connection.makefile("wb") as writer:
                     try:
                         serve_stream(new_rig(), reader, writer)
-                    except (ConnectionError, BrokenPipeError):
-                        pass  # the client went away: wait for the next one
+                    except OSError:
+                        pass  # the client went away or fell silent: wait for the next one
 
 
 def rig_factory(task: Any, *, delay: float, realtime: bool, seed: int | None) -> Callable[[], Any]:
     """A function that makes a fresh :class:`SimulatedRig` of ``task``'s simulated system
     (its parameters, dt, measurement noise as sensor noise, ``control.u_max`` as the motor's
-    limit, p(x_0) for a reset without a state); every rig draws from one generator, seeded
-    with ``seed`` (default: the task's)."""
-    from pilco_cli.errors import PilcoUserError
-    from pilco_cli.systems import system_of
-
-    if task.system.kind == "socket":
-        raise PilcoUserError(
-            "the task's system is itself a socket system",
-            "system.kind",
-            "serve a task whose system the tool simulates (a shipped kind or a plug-in)",
-        )
+    limit, p(x_0) for a reset without a state). Its draws come from ``seed`` (default: the
+    task's) and the seed of each ``reset``."""
     if not 0.0 <= delay < task.dt:
         raise PilcoUserError(
             f"--delay {delay:g} s is not in [0, dt) = [0, {task.dt:g}) s", fix="use a shorter delay"
         )
     system = system_of(task.system, task.control.hold)
+    if isinstance(system, ExternalSystem):
+        raise PilcoUserError(
+            f"the task's system ({task.system.kind}) is not one the tool simulates",
+            "system.kind",
+            "serve a task whose system the tool simulates (a shipped kind or a plug-in)",
+        )
+    if system.discrete and delay > 0:
+        raise PilcoUserError(
+            f"the {system.kind} steps discretely, so its actions cannot act late",
+            fix="use --delay 0",
+        )
     params = task.system_params(system.params_type)
-    rng = np.random.default_rng(task.seed if seed is None else seed)
 
     def new_rig() -> SimulatedRig:
         return SimulatedRig(
@@ -175,7 +183,7 @@ def rig_factory(task: Any, *, delay: float, realtime: bool, seed: int | None) ->
             start_cov=task.initial_state.covariance_matrix(),
             delay=delay,
             realtime=realtime,
-            rng=rng,
+            seed=task.seed if seed is None else seed,
         )
 
     return new_rig
