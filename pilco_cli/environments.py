@@ -39,10 +39,10 @@ _MADE: dict[str, Any] = {}
 _LOCK = threading.Lock()
 
 
-def environment(env_id: str, make: Mapping[str, Any]) -> Any:
-    """The environment ``gymnasium.make(env_id, **make)`` of this process (made at the first
-    call, then the same object)."""
-    key = json.dumps([env_id, dict(make)], sort_keys=True)
+def environment(env_id: str, make: Mapping[str, Any], copy: int = 0) -> Any:
+    """Copy number ``copy`` of the environment ``gymnasium.make(env_id, **make)`` of this
+    process (made at the first call, then the same object)."""
+    key = json.dumps([env_id, dict(make), copy], sort_keys=True)
     with _LOCK:
         if key not in _MADE:
             _MADE[key] = _make(env_id, make)

@@ -159,3 +159,25 @@ def test_a_cheap_run_trains_evaluates_and_reports(tmp_path: Path, capsys, monkey
     assert states.shape == (10, 11, 4)
     # every test rollout starts from its own draw of p(x_0), written into the environment
     assert len({tuple(s) for s in states[:, 0]}) == 10
+
+
+def test_rollouts_in_lockstep_are_the_rollouts_one_by_one(monkeypatch) -> None:
+    context = build_context(load_task(INVERTED))
+    x0 = np.random.default_rng(3).multivariate_normal(np.zeros(4), 1e-4 * np.eye(4), 5)
+    gain = np.array([[1.0, 20.0, 1.0, 2.0]])
+
+    def controller(observed: np.ndarray, t: int) -> np.ndarray:
+        return np.clip(observed @ gain.T, -3, 3)
+
+    def run():
+        rng = np.random.default_rng(0)
+        return simulate(
+            context.system, context.params, x0, controller, 30, context.dt, "zero_order", 0.0, rng
+        )
+
+    together = run()
+    monkeypatch.setattr(context.system, "parallel_sessions", 1)
+    one_by_one = run()
+    np.testing.assert_array_equal(together.states, one_by_one.states)
+    np.testing.assert_array_equal(together.length, one_by_one.length)
+    np.testing.assert_allclose(together.states[:, 0], x0, atol=1e-12)

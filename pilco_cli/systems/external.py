@@ -75,7 +75,10 @@ class Pace:
 
 class ExternalSystem(System):
     """A system driven through a :class:`Session` (a subclass implements :meth:`open`, and the
-    tip distance and cost geometry of a :class:`System`)."""
+    tip distance and cost geometry of a :class:`System`). ``parallel_sessions``: how many
+    sessions may be open at once, each driving a rollout of its own (a rig: one)."""
+
+    parallel_sessions: int = 1
 
     def open(self, params: Any, dt: float) -> Session:
         """A new session with the system, whose control interval is ``dt`` (s)."""
@@ -124,9 +127,14 @@ def drive(
     rng: np.random.Generator,
     abort: Callable[[np.ndarray], np.ndarray] | None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Run the rollouts from the start states x0 (B, D) one after another through one session
-    of ``system``: the fields of :class:`pilco_cli.systems.integrate.Rollouts`, whose contract
-    :func:`pilco_cli.systems.integrate.simulate` states. The controller gets one row at a time."""
+    """Run the rollouts from the start states x0 (B, D) through sessions of ``system``: the
+    fields of :class:`pilco_cli.systems.integrate.Rollouts`, whose contract
+    :func:`pilco_cli.systems.integrate.simulate` states.
+
+    Up to ``system.parallel_sessions`` rollouts run in lockstep, one session each (a Gymnasium
+    environment has copies; a rig has one), and the controller gets their rows together; the
+    rollouts start in order, each with a seed drawn from ``rng``, and its noise is drawn in
+    order of the rollouts at every step."""
     batch, dim = x0.shape
     width = len(system.action_names(params))
     states = np.full((batch, steps + 1, dim), np.nan)
@@ -135,28 +143,35 @@ def drive(
     length = np.zeros(batch, dtype=np.int64)
     aborted = np.zeros(batch, dtype=bool)
 
-    def measured(state: np.ndarray) -> np.ndarray:
-        return state + noise_std * rng.standard_normal(dim)
+    def stopped(x: np.ndarray) -> bool:
+        return abort is not None and bool(abort(x[None])[0])
 
-    session = system.open(params, dt)
+    sessions: list[Session] = []
     try:
-        for b in range(batch):
-            x = session.reset(x0[b], int(rng.integers(2**63)))
-            states[b, 0], observed[b, 0] = x, measured(x)
-            if abort is not None and abort(x[None])[0]:
-                aborted[b] = True
-                continue
+        for _ in range(max(1, min(system.parallel_sessions, batch))):
+            sessions.append(system.open(params, dt))
+        for first in range(0, batch, len(sessions)):
+            rows = list(range(first, min(first + len(sessions), batch)))
+            for session, b in zip(sessions, rows, strict=False):
+                x = session.reset(x0[b], int(rng.integers(2**63)))
+                states[b, 0] = x
+                observed[b, 0] = x + noise_std * rng.standard_normal(dim)
+                aborted[b] = stopped(x)
             for t in range(steps):
-                u = np.asarray(controller(observed[b, t][None].copy(), t), dtype=np.float64)
-                if u.shape != (1, width):
-                    raise ValueError(f"controller returned shape {u.shape}, not {(1, width)}")
-                x, ended = session.act(u[0])
-                actions[b, t], states[b, t + 1] = u[0], x
-                observed[b, t + 1] = measured(x)
-                length[b] += 1
-                if ended or (abort is not None and abort(x[None])[0]):
-                    aborted[b] = True
+                active = [(s, b) for s, b in zip(sessions, rows, strict=False) if not aborted[b]]
+                if not active:
                     break
+                chosen = [b for _, b in active]
+                u = np.asarray(controller(observed[chosen, t].copy(), t), dtype=np.float64)
+                if u.shape != (len(chosen), width):
+                    raise ValueError(f"controller returned {u.shape}, not {(len(chosen), width)}")
+                for (session, b), action in zip(active, u, strict=True):
+                    x, ended = session.act(action)
+                    actions[b, t], states[b, t + 1] = action, x
+                    observed[b, t + 1] = x + noise_std * rng.standard_normal(dim)
+                    length[b] += 1
+                    aborted[b] = ended or stopped(x)
     finally:
-        session.close()
+        for session in sessions:
+            session.close()
     return states, observed, actions, aborted, length

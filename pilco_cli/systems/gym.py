@@ -53,7 +53,10 @@ class _Location:
 
 
 class GymSystem(ExternalSystem):
-    """The environment ``env_id`` (made with ``make``), read and written as ``spec`` says."""
+    """The environment ``env_id`` (made with ``make``), read and written as ``spec`` says; up to
+    ``parallel_sessions`` copies of it drive rollouts in lockstep (an evaluation)."""
+
+    parallel_sessions = 64
 
     def __init__(self, spec: Any) -> None:
         self.spec = spec
@@ -66,6 +69,7 @@ class GymSystem(ExternalSystem):
         self.angles = np.array([state.angle for state in spec.states])
         self.start_from_task = spec.start == "task"
         self.params = params_type(self.description, "EnvironmentParams", __name__)
+        self._copies, self._free = 0, []  # copies of the environment made, and those not in use
 
     def __repr__(self) -> str:
         return f"GymSystem({self.env_id!r})"
@@ -85,7 +89,11 @@ class GymSystem(ExternalSystem):
         return self.params
 
     def open(self, params: Any, dt: float) -> GymSession:
-        return GymSession(self, environment(self.env_id, self.make))
+        """A session on a copy of the environment no other open session of this process uses
+        (the copies are made once and kept)."""
+        copy = self._free.pop() if self._free else self._copies
+        self._copies = max(self._copies, copy + 1)
+        return GymSession(self, environment(self.env_id, self.make, copy), copy)
 
     def tip_distance(self, state: np.ndarray, params: Any) -> np.ndarray:
         """d(x): the weighted distance of ``state`` (..., D) to the targets (module docstring)."""
@@ -113,14 +121,17 @@ class GymSystem(ExternalSystem):
         """Reset the environment once and read every state entry (and write it back, for
         ``start: task``); a location that does not hold a number is a one-line error."""
         session = self.open(None, 0.0)
-        session.reset(np.zeros(len(self.locations)), 0, probe=True)
+        try:
+            session.reset(np.zeros(len(self.locations)), 0, probe=True)
+        finally:
+            session.close()
 
 
 class GymSession:
     """Rollouts of one environment; the environment itself stays open for the next batch."""
 
-    def __init__(self, system: GymSystem, env: Any) -> None:
-        self.system, self.env = system, env
+    def __init__(self, system: GymSystem, env: Any, copy: int) -> None:
+        self.system, self.env, self.copy = system, env, copy
         self.observation: Any = None
 
     def reset(self, start: np.ndarray, seed: int, probe: bool = False) -> np.ndarray:
@@ -156,7 +167,8 @@ class GymSession:
         return self._read(), bool(terminated or truncated)
 
     def close(self) -> None:
-        """Nothing to close: the environment serves the next batch of this process."""
+        """Give the copy of the environment back: it serves the next batch of this process."""
+        self.system._free.append(self.copy)
 
     def _read(self) -> np.ndarray:
         values = np.empty(len(self.system.locations))
