@@ -391,7 +391,13 @@ def sweep(
     from rich.console import Console
 
     from pilco_cli.sweep.execute import install_stop_handler, plan_manifest, run_sweep
-    from pilco_cli.sweep.plan import parse_grid, parse_seeds, parse_settings, resolve_variants
+    from pilco_cli.sweep.plan import (
+        parse_grid,
+        parse_seeds,
+        parse_settings,
+        refuse_one_rig_for_many_runs,
+        resolve_variants,
+    )
 
     if importlib.util.find_spec("ray") is None:
         raise PilcoUserError(
@@ -404,16 +410,7 @@ def sweep(
     swept = parse_grid(grid or [])
     task = _load_task(task_file)
     variants = resolve_variants(task, fixed, swept, str(task_file))
-    for variant in variants:
-        system = variant.task.system if variant.task is not None else None
-        if system is not None and system.kind == "socket" and system.address is not None:
-            raise PilcoUserError(
-                f"a sweep runs several runs at once, and the system at {system.address} serves "
-                "one connection at a time",
-                f"{task_file}: system.address",
-                "give the system as a command, a server of its own per session "
-                "(docs/socket-systems.md)",
-            )
+    refuse_one_rig_for_many_runs(variants, str(task_file))
     if all(v.error is not None for v in variants):
         raise PilcoUserError(variants[0].error or "no valid variant")
     sweep_dir = out if out is not None else SWEEPS_ROOT / task.name
@@ -470,30 +467,10 @@ def serve_system(
     applied --delay seconds late. On TCP it prints "listening on HOST:PORT" and serves one
     connection at a time until stopped (Ctrl-C).
     """
-    import signal
-
-    from pilco_cli.systems.serve import rig_factory, serve_stream, serve_tcp
+    from pilco_cli.systems.serve import serve
 
     task = _load_task(task_file)
-    new_rig = rig_factory(task, delay=delay, realtime=realtime, seed=seed)
-    if stdio:
-        protocol = sys.stdout.buffer
-        sys.stdout = sys.stderr  # what a plug-in prints must not corrupt the protocol
-        serve_stream(new_rig(), sys.stdin.buffer, protocol)
-        return
-
-    def listening(address: str, bound: int) -> None:
-        typer.echo(f"listening on {address}:{bound}")
-        sys.stdout.flush()
-
-    def stop(signum: int, frame: object) -> None:
-        raise KeyboardInterrupt
-
-    signal.signal(signal.SIGTERM, stop)
-    try:
-        serve_tcp(new_rig, host, port, listening)
-    except KeyboardInterrupt:
-        typer.echo("stopped", err=True)
+    serve(task, host=host, port=port, stdio=stdio, delay=delay, realtime=realtime, seed=seed)
 
 
 @app.command()

@@ -361,3 +361,22 @@ def test_a_sweep_refuses_one_rig_for_several_runs(tmp_path: Path, capsys) -> Non
     err = capsys.readouterr().err.splitlines()
     assert len(err) == 1 and "serves one connection at a time" in err[0], err
     assert not out.exists()
+
+
+def test_serve_system_listens_answers_and_stops_on_sigterm() -> None:
+    import signal
+    import subprocess
+
+    command = [sys.executable, "-m", "pilco_cli.cli", "serve-system", str(HARDWARE), "--port", "0"]
+    server = subprocess.Popen(command, stdout=subprocess.PIPE, stderr=subprocess.PIPE, text=True)
+    try:
+        line = server.stdout.readline()
+        assert line.startswith("listening on 127.0.0.1:"), line
+        port = int(line.rsplit(":", 1)[1])
+        remote = RemoteSystem(get_system("cartpole"), address=("127.0.0.1", port), timeout=10.0)
+        rollouts = random_rollouts(remote, load_task(HARDWARE).system_params(remote.params_type))
+        assert rollouts.length.tolist() == [20, 20, 20]
+    finally:
+        server.send_signal(signal.SIGTERM)
+        code = server.wait(timeout=20)
+    assert code == 0 and "stopped" in server.stderr.read()

@@ -214,6 +214,21 @@ def resolve_variants(
     return variants
 
 
+def refuse_one_rig_for_many_runs(variants: list[Variant], source: str) -> None:
+    """A :class:`PilcoUserError` if a variant's system is a rig at a socket address: the runs of
+    a sweep run at once, and a rig serves one connection at a time."""
+    for variant in variants:
+        system = variant.task.system if variant.task is not None else None
+        if system is not None and system.kind == "socket" and system.address is not None:
+            raise PilcoUserError(
+                f"a sweep runs several runs at once, and the system at {system.address} serves "
+                "one connection at a time",
+                f"{source}: system.address",
+                "give the system as a command, a server of its own per session "
+                "(docs/socket-systems.md)",
+            )
+
+
 def run_directory(sweep_dir: Path, variant: str, seed: int) -> Path:
     """The run directory of a variant and a seed (module docstring)."""
     return sweep_dir / variant / f"seed-{seed}"

@@ -187,3 +187,38 @@ def rig_factory(task: Any, *, delay: float, realtime: bool, seed: int | None) ->
         )
 
     return new_rig
+
+
+def serve(
+    task: Any,
+    *,
+    host: str,
+    port: int,
+    stdio: bool,
+    delay: float,
+    realtime: bool,
+    seed: int | None,
+) -> None:
+    """``pilco serve-system``: serve the rig of ``task`` on stdin and stdout (one session), or
+    on ``host:port``, printing ``listening on HOST:PORT``, until Ctrl-C or SIGTERM."""
+    import signal
+    import sys
+
+    new_rig = rig_factory(task, delay=delay, realtime=realtime, seed=seed)
+    if stdio:
+        protocol = sys.stdout.buffer
+        sys.stdout = sys.stderr  # what a plug-in prints must not corrupt the protocol
+        serve_stream(new_rig(), sys.stdin.buffer, protocol)
+        return
+
+    def listening(address: str, bound: int) -> None:
+        print(f"listening on {address}:{bound}", flush=True)
+
+    def stop(signum: int, frame: object) -> None:
+        raise KeyboardInterrupt
+
+    signal.signal(signal.SIGTERM, stop)
+    try:
+        serve_tcp(new_rig, host, port, listening)
+    except KeyboardInterrupt:
+        print("stopped", file=sys.stderr)
