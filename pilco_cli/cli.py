@@ -281,7 +281,12 @@ def evaluate(
     from rich.console import Console
 
     from pilco_cli.evaluate import evaluate_all_searches, evaluate_run, json_curve, json_summary
-    from pilco_cli.progress import curve_table, key_value_table, search_evaluation_line
+    from pilco_cli.progress import (
+        curve_table,
+        key_value_table,
+        rollout_progress,
+        search_evaluation_line,
+    )
     from pilco_cli.report import summary_rows
 
     if all_searches and search is not None:
@@ -293,13 +298,18 @@ def evaluate(
     def show_search(done: int, total: int, summary: dict) -> None:
         typer.echo(search_evaluation_line(done, total, summary), err=True)
 
+    show_rollouts = rollout_progress(lambda line: typer.echo(line, err=True))
     curve = None
     run = _open_run(run_dir, write=True)
     with run:
         if all_searches:
-            result, curve = evaluate_all_searches(run, rollouts, seed, on_search=show_search)
+            result, curve = evaluate_all_searches(
+                run, rollouts, seed, on_search=show_search, on_rollouts=show_rollouts
+            )
         else:
-            result = evaluate_run(run, rollouts=rollouts, seed=seed, search=search)
+            result = evaluate_run(
+                run, rollouts=rollouts, seed=seed, search=search, on_rollouts=show_rollouts
+            )
         run.write_evaluation(result, curve)
     if as_json:
         shown = json_summary(result.summary)

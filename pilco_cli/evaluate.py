@@ -217,8 +217,11 @@ def evaluate_run(
     rollouts: int | None = None,
     seed: int | None = None,
     search: int | None = None,
+    on_rollouts: Callable[[int, int], None] | None = None,
 ) -> EvaluationRecord:
-    """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction."""
+    """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction;
+    ``on_rollouts(done, R)`` follows the rollouts of a system that runs them a group at a time
+    (a Gymnasium environment, a rig)."""
     context = run_context(run)
     task = context.task
     index = _search_index(run, search)
@@ -226,7 +229,8 @@ def evaluate_run(
     count = rollout_count(rollouts, task.evaluation.rollouts, steps)
     tested = run.search(index)
     rng = stream_rng(context.seed if seed is None else seed, Stream.EVALUATION)
-    result = interact(context, policy_controller(context, tested.policy), steps, rng, count)
+    controller = policy_controller(context, tested.policy)
+    result = interact(context, controller, steps, rng, count, on_rollouts)
     states = np.asarray(result.states)
     distance, cost = incurred_distance_and_cost(context, result)
 
@@ -288,13 +292,15 @@ def evaluate_all_searches(
     rollouts: int | None = None,
     seed: int | None = None,
     on_search: Callable[[int, int, dict[str, Any]], None] | None = None,
+    on_rollouts: Callable[[int, int], None] | None = None,
 ) -> tuple[EvaluationRecord, LearningCurve]:
     """Algorithm 3 for the policy of every completed search, each on the same ``rollouts`` test
     rollouts (default: the task's) drawn with ``seed`` (default: the run's): the last search's
     evaluation, exactly as :func:`evaluate_run` of that search gives it, and the learning curve.
 
     ``on_search(done, total, summary)`` is called after each search with the count of searches
-    evaluated so far, their total and the evaluation's summary (the table rows).
+    evaluated so far, their total and the evaluation's summary (the table rows);
+    ``on_rollouts`` is :func:`evaluate_run`'s, for each search.
     """
     searches = run.search_indices()
     if not searches:
@@ -302,7 +308,9 @@ def evaluate_all_searches(
     test_seed = int(run.attributes()["seed"]) if seed is None else int(seed)
     summaries = []
     for done, index in enumerate(searches, start=1):
-        evaluation = evaluate_run(run, rollouts=rollouts, seed=test_seed, search=index)
+        evaluation = evaluate_run(
+            run, rollouts=rollouts, seed=test_seed, search=index, on_rollouts=on_rollouts
+        )
         summaries.append(evaluation.summary)
         if on_search is not None:
             on_search(done, len(searches), evaluation.summary)

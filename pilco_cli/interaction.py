@@ -62,8 +62,11 @@ def interact(
     steps: int,
     rng: np.random.Generator,
     count: int = 1,
+    on_rollouts: Callable[[int, int], None] | None = None,
 ) -> Rollouts:
-    """Apply a controller to the simulated system from x_0 ~ p(x_0) (Algorithm 2, line 11)."""
+    """Apply a controller to the system from x_0 ~ p(x_0) (Algorithm 2, line 11);
+    ``on_rollouts(done, count)`` follows a system that runs the rollouts a group at a time
+    (:mod:`pilco_cli.systems.external`)."""
     x0 = rng.multivariate_normal(context.system_initial_mean, context.system_initial_cov, count)
     return simulate(
         context.system,
@@ -76,6 +79,7 @@ def interact(
         np.asarray(context.task.measurement_noise, dtype=np.float64),
         rng,
         abort=abort_condition(context),
+        on_rollouts=on_rollouts,
     )
 
 

@@ -18,6 +18,7 @@ from __future__ import annotations
 
 import math
 import time
+from collections.abc import Callable
 from datetime import UTC, datetime
 from typing import TYPE_CHECKING, Any
 
@@ -98,6 +99,24 @@ def search_evaluation_line(done: int, total: int, summary: dict[str, Any]) -> st
         f"{100 * summary['failure_rate']:.1f} %, V empirical {summary['V_empirical']:.3f}, "
         f"learned from {summary['interaction_time_s']:.1f} s of interaction"
     )
+
+
+ROLLOUT_PROGRESS_S = 5.0  # at most one line per this many seconds, and the last one
+
+
+def rollout_progress(echo: Callable[[str], None]) -> Callable[[int, int], None]:
+    """``on_rollouts(done, total)`` for an evaluation on a system that runs its test rollouts a
+    group at a time (a Gymnasium environment, a rig): a line ``test rollouts: D of T`` through
+    ``echo``, at most every :data:`ROLLOUT_PROGRESS_S` seconds and when the last one is done."""
+    shown = [time.monotonic()]
+
+    def on_rollouts(done: int, total: int) -> None:
+        now = time.monotonic()
+        if done == total or now - shown[0] >= ROLLOUT_PROGRESS_S:
+            shown[0] = now
+            echo(f"test rollouts: {done} of {total}")
+
+    return on_rollouts
 
 
 CURVE_COLUMNS = ("search", "interaction (s)", "success", "failure", "V empirical", "V predicted")

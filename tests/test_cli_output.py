@@ -271,3 +271,15 @@ def test_train_logs_each_event_as_it_happens_and_interrupts_on_stderr(tmp_path: 
     assert all(line in seen for line in events[: order[-1] + 1])  # read while train ran
     assert lines[len(events)].strip() == "Policy searches"
     assert max(len(line) for line in lines[len(events) :]) <= WIDTH  # the table
+
+
+def test_rollout_progress_is_throttled_and_ends_with_the_last(monkeypatch) -> None:
+    from pilco_cli import progress
+
+    clock = iter([0.0, 1.0, 6.0, 7.0, 8.0])
+    monkeypatch.setattr(progress.time, "monotonic", lambda: next(clock))
+    lines: list[str] = []
+    on_rollouts = progress.rollout_progress(lines.append)
+    for done in (64, 128, 192, 200):
+        on_rollouts(done, 200)
+    assert lines == ["test rollouts: 128 of 200", "test rollouts: 200 of 200"]

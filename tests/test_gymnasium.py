@@ -151,8 +151,9 @@ def test_a_cheap_run_trains_evaluates_and_reports(tmp_path: Path, capsys, monkey
     monkeypatch.chdir(tmp_path)
     run_dir = tmp_path / "run"
     assert main(["train", str(path), "--run-dir", str(run_dir)]) == 0
-    assert main(["evaluate", str(run_dir)]) == 0
     capsys.readouterr()
+    assert main(["evaluate", str(run_dir)]) == 0
+    assert "test rollouts: 10 of 10" in capsys.readouterr().err  # progress of a long evaluation
     run = RunDirectory.open(run_dir)
     assert [r.kind for r in run.rollouts()] == ["random", "policy", "policy"]
     states = run.evaluation().states

@@ -126,6 +126,7 @@ def drive(
     noise_std: np.ndarray,
     rng: np.random.Generator,
     abort: Callable[[np.ndarray], np.ndarray] | None,
+    on_rollouts: Callable[[int, int], None] | None = None,
 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Run the rollouts from the start states x0 (B, D) through sessions of ``system``: the
     fields of :class:`pilco_cli.systems.integrate.Rollouts`, whose contract
@@ -134,7 +135,8 @@ def drive(
     Up to ``system.parallel_sessions`` rollouts run in lockstep, one session each (a Gymnasium
     environment has copies; a rig has one), and the controller gets their rows together; the
     rollouts start in order, each with a seed drawn from ``rng``, and its noise is drawn in
-    order of the rollouts at every step."""
+    order of the rollouts at every step. ``on_rollouts(done, total)`` follows the progress
+    after each group of rollouts run together."""
     batch, dim = x0.shape
     width = len(system.action_names(params))
     states = np.full((batch, steps + 1, dim), np.nan)
@@ -171,6 +173,8 @@ def drive(
                     observed[b, t + 1] = x + noise_std * rng.standard_normal(dim)
                     length[b] += 1
                     aborted[b] = ended or stopped(x)
+            if on_rollouts is not None:
+                on_rollouts(rows[-1] + 1, batch)
     finally:
         for session in sessions:
             session.close()

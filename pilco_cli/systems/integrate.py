@@ -134,6 +134,7 @@ def simulate(
     noise_std: float | np.ndarray,
     rng: np.random.Generator,
     abort: Callable[[np.ndarray], np.ndarray] | None = None,
+    on_rollouts: Callable[[int, int], None] | None = None,
 ) -> Rollouts:
     """Run B rollouts from true start states x0 (B, D) for ``steps`` intervals of length dt
     (the interaction of Algorithms 2 and 3; control signal of eq. 3.34 / 3.39).
@@ -145,7 +146,8 @@ def simulate(
     there. The controller always gets all B rows; stopped rows carry their last observation, and
     their decisions are discarded. The noise is drawn for all B rows at every step, so a rollout's
     noise does not depend on the others. An external system (:mod:`pilco_cli.systems.external`)
-    runs the rollouts one after another, its controller seeing one row at a time.
+    runs the rollouts a group at a time (``on_rollouts(done, B)`` after each group), its
+    controller seeing the rows of the group.
     """
     if hold not in HOLDS:
         raise ValueError(f"hold must be one of {HOLDS}, got {hold!r}")
@@ -160,7 +162,8 @@ def simulate(
     if isinstance(system, ExternalSystem):
         if hold != "zero_order":
             raise ValueError("an external system holds each action itself: zero_order only")
-        return Rollouts(*drive(system, params, x, controller, steps, dt, noise, rng, abort))
+        driven = drive(system, params, x, controller, steps, dt, noise, rng, abort, on_rollouts)
+        return Rollouts(*driven)
 
     def measure(true_states: np.ndarray) -> np.ndarray:
         return true_states + noise * rng.standard_normal((batch, dim))
