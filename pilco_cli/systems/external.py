@@ -1,11 +1,13 @@
 """Systems the tool cannot integrate but drives one control interval at a time: a real rig over a
 socket (:mod:`pilco_cli.systems.remote`), a Gymnasium environment (:mod:`pilco_cli.systems.gym`).
 
-An :class:`ExternalSystem` opens a :class:`Session` for a batch of rollouts. The session's
-``reset`` starts a rollout and returns the measured start state; ``act`` applies an action for one
+An :class:`ExternalSystem` opens a :class:`Session` for each rollout it drives at once. The
+session's ``reset`` starts a rollout and returns the measured start state; ``act`` applies an
+action for one
 interval dt (zero-order hold: the system holds it) and returns the state measured at its end;
-``close`` ends the session. :func:`drive` runs the rollouts of a batch one after another through
-one session, with the same contract as the batched simulation
+``close`` ends the session. :func:`drive` runs the rollouts of a batch through up to
+``parallel_sessions`` sessions in lockstep (a rig: one), with the same contract as the batched
+simulation
 (:func:`pilco_cli.systems.integrate.simulate`): the same :class:`Rollouts`, the same abort test,
 and the task's measurement noise added to what the system measures. A rollout the system ends
 itself (``act`` says so) counts as aborted there.
