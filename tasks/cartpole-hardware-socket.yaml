@@ -37,7 +37,7 @@ random_rollouts:
 policy_searches: 10
 model: {}
 optimizer:
-  policy_iterations: 120
+  policy_iterations: 300
   start_split: [theta]
 evaluation:
   rollouts: 1000   # 1,000 rollouts of 2.5 s: 42 min on a real-time rig, seconds on the server

@@ -38,7 +38,12 @@ random_rollouts:
 policy_searches: 10  # the report needed 5 (7 trials in all); 10 leaves room
 model: {}
 optimizer:
-  policy_iterations: 120  # as tasks/cartpole.yaml
+  # 300, not the simulated cart-pole's 120: on a diagnostic seed (100, in no benchmark) every
+  # search of 120 iterations ended on a plateau (predicted V 21-22 of 25, the pendulum swung up
+  # and lost); 300 iterations from that search's policy found the balance (V 5.9, simulated 7.1).
+  # The pendulum is fast for 10 Hz (its rate changes by up to ~12 rad/s in one step), and the
+  # search needs the extra iterations to get off the plateau.
+  policy_iterations: 300
   start_split: [theta]
 evaluation:
   rollouts: 1000
