@@ -34,6 +34,7 @@ from pilco_cli.spec.system_params import (
     DescribedSystemSpec,
     PythonSystem,
     SystemModel,
+    anchored_system,
     plugin_directory,
 )
 
@@ -76,8 +77,8 @@ class SocketSystem(SystemModel):
     @model_validator(mode="before")
     @classmethod
     def _absolute_path(cls, data: Any, info: ValidationInfo) -> Any:
-        if isinstance(data, Mapping) and data.get("kind") == "socket" and data.get("command"):
-            return {**data, "path": str(plugin_directory(data, info.context))}
+        if isinstance(data, Mapping) and data.get("kind") == "socket":
+            return anchored_system(data, info.context)
         return data
 
     @model_validator(mode="after")

@@ -9,10 +9,7 @@ from __future__ import annotations
 
 import difflib
 import math
-import os
 import re
-import stat
-import typing
 from collections.abc import Mapping, Sequence
 from pathlib import Path
 from typing import Any, NoReturn
@@ -32,9 +29,7 @@ from pilco_cli.spec._introspect import (
 )
 from pilco_cli.spec.limits import (
     LIMITS_DOC,
-    MAX_FILE_BYTES,
     MAX_INTEGER,
-    MAX_INTEGER_LITERAL,
     MAX_NESTING,
     MAX_VALUES,
     MIN_INTEGER,
@@ -42,165 +37,26 @@ from pilco_cli.spec.limits import (
 )
 from pilco_cli.spec.system_params import TASK_DIRECTORY
 from pilco_cli.spec.task import Task
-
-_YAML_FLOAT = re.compile(
-    r"""^(?:[-+]?(?:[0-9][0-9_]*)\.[0-9_]*(?:[eE][-+]?[0-9]+)?
-    |[-+]?(?:[0-9][0-9_]*)(?:[eE][-+]?[0-9]+)
-    |\.[0-9_]+(?:[eE][-+]?[0-9]+)?
-    |[-+]?\.(?:inf|Inf|INF)
-    |\.(?:nan|NaN|NAN))$""",
-    re.VERBOSE,
-)
-
-
-class _TaskLoader(yaml.SafeLoader):
-    """Safe YAML loader that reads ``1e-4`` as a number, rejects duplicate keys, and refuses
-    input past the limits (nesting, integer size) with a :class:`PilcoUserError` at its line."""
-
-    source = "<text>"
-    _nesting = 0
-
-    def _refuse(self, what: str, mark: yaml.Mark | None, fix: str | None = LIMITS_DOC) -> NoReturn:
-        where = f"{self.source}:{mark.line + 1}:{mark.column + 1}" if mark else self.source
-        raise PilcoUserError(what, where, fix)
-
-    def compose_node(self, parent: Any, index: Any) -> Any:
-        if not self.check_event(yaml.SequenceStartEvent, yaml.MappingStartEvent):
-            return super().compose_node(parent, index)
-        if self._nesting >= MAX_NESTING:
-            levels = f"nests deeper than {MAX_NESTING} levels of mappings and lists"
-            self._refuse(levels, self.peek_event().start_mark)
-        self._nesting += 1
-        try:
-            return super().compose_node(parent, index)
-        finally:
-            self._nesting -= 1
-
-    def construct_object(self, node: yaml.Node, deep: bool = False) -> Any:
-        try:
-            return super().construct_object(node, deep=deep)
-        except (ValueError, ArithmeticError, TypeError) as error:  # e.g. !!float x, 2001-02-30
-            self._refuse(f"invalid value: {error}", node.start_mark, "correct or quote it")
-
-    def construct_document(self, node: yaml.Node) -> Any:
-        try:  # collections are filled in here, after construct_object returned them
-            return super().construct_document(node)
-        except (ValueError, ArithmeticError, TypeError) as error:
-            self._refuse(f"invalid value: {error}", node.start_mark, "correct or quote it")
-
-    def construct_yaml_int(self, node: yaml.ScalarNode) -> int:
-        literal = str(node.value).replace("_", "")
-        if len(literal) > MAX_INTEGER_LITERAL:  # int() of a long literal is slow or refused
-            self._refuse(integer_out_of_range(len(literal), literal), node.start_mark)
-        return super().construct_yaml_int(node)
-
-    def construct_mapping(self, node: yaml.MappingNode, deep: bool = False) -> dict[Any, Any]:
-        seen: set[Any] = set()
-        for key_node, _ in node.value if isinstance(node, yaml.MappingNode) else ():
-            key = self.construct_object(key_node, deep=True)
-            if isinstance(key, typing.Hashable) and key in seen:
-                raise yaml.constructor.ConstructorError(
-                    None, None, f"duplicate key '{key}'", key_node.start_mark
-                )
-            if isinstance(key, typing.Hashable):
-                seen.add(key)
-        return super().construct_mapping(node, deep=deep)
-
-
-_TaskLoader.add_implicit_resolver("tag:yaml.org,2002:float", _YAML_FLOAT, list("-+0123456789."))
-_TaskLoader.add_constructor("tag:yaml.org,2002:int", _TaskLoader.construct_yaml_int)
-
-_FILE_KINDS = {
-    stat.S_IFIFO: "a FIFO (named pipe)",
-    stat.S_IFCHR: "a character device",
-    stat.S_IFBLK: "a block device",
-    stat.S_IFSOCK: "a socket",
-}
+from pilco_cli.spec.task_files import read_task_text, resolve_extends, yaml_data
 
 
 def load_task(path: str | Path) -> Task:
-    """Read, parse and validate the task file at ``path``: a regular file of at most
-    :data:`~pilco_cli.spec.limits.MAX_FILE_BYTES` bytes of UTF-8 text."""
-    source = str(path)
-    try:
-        data = _read_regular_file(path, source)
-    except FileNotFoundError:
-        raise PilcoUserError("task file not found", source, "check the path") from None
-    except OSError as error:
-        raise PilcoUserError(f"cannot read: {error.strerror}", source) from None
-    except ValueError:  # a NUL character in the path
-        raise PilcoUserError("cannot read: the path holds a NUL character", source) from None
-    try:
-        text = data.decode("utf-8")
-    except UnicodeDecodeError as error:
-        raise PilcoUserError(
-            f"not UTF-8 text (byte {error.start})", source, "save the file as UTF-8"
-        ) from None
-    text = text.replace("\r\n", "\n").replace("\r", "\n")
-    return parse_task(text, source, directory=Path(path).absolute().parent)
-
-
-def _read_regular_file(path: str | Path, source: str) -> bytes:
-    """The bytes of ``path`` if it is a regular file within the size limit. The type is
-    checked before opening and again on the open descriptor, which is opened non-blocking: a
-    FIFO put in its place meanwhile cannot make the read wait."""
-    _check_file_type(os.stat(path), source)
-    descriptor = os.open(path, os.O_RDONLY | os.O_NONBLOCK | getattr(os, "O_CLOEXEC", 0))
-    with os.fdopen(descriptor, "rb") as handle:
-        _check_file_type(os.fstat(descriptor), source)
-        data = handle.read(MAX_FILE_BYTES + 1)
-    _check_size(len(data), source)
-    return data
-
-
-def _check_file_type(info: os.stat_result, source: str) -> None:
-    if stat.S_ISDIR(info.st_mode):
-        raise PilcoUserError("is a directory, not a task file", source)
-    if not stat.S_ISREG(info.st_mode):
-        kind = _FILE_KINDS.get(stat.S_IFMT(info.st_mode), "not a regular file")
-        raise PilcoUserError(
-            f"is {kind}, not a regular file", source, "give the path of a YAML task file"
-        )
-    _check_size(info.st_size, source)
-
-
-def _check_size(size: int, source: str) -> None:
-    if size > MAX_FILE_BYTES:
-        raise PilcoUserError(
-            f"is larger than the limit of {MAX_FILE_BYTES:,} bytes for a task file",
-            source,
-            LIMITS_DOC,
-        )
+    """Read, parse and validate the task file at ``path`` (``spec/task_files.py``: a regular
+    file of UTF-8 text within the size limit, which may extend another task file)."""
+    text = read_task_text(path)
+    return _parse(text, str(path), Path(path).absolute().parent, (Path(path).resolve(),))
 
 
 def parse_task(text: str, source: str = "<text>", directory: Path | None = None) -> Task:
     """Parse YAML ``text`` (named ``source`` in errors) and validate it as a task; relative
-    paths in it (a plug-in's ``system.path``) are relative to ``directory``, by default the
-    working directory."""
-    _check_size(len(text.encode("utf-8", "surrogatepass")), source)
-    try:
-        data = _load_yaml(text, source)
-    except yaml.MarkedYAMLError as error:
-        mark = error.problem_mark or error.context_mark
-        where = f"{source}:{mark.line + 1}:{mark.column + 1}" if mark else source
-        problem = error.problem or error.context or "invalid YAML"
-        fix = "keep one of them" if "duplicate" in problem else "check indentation, quotes, ':'"
-        raise PilcoUserError(f"YAML syntax error: {problem}", where, fix) from None
-    except yaml.YAMLError as error:
-        raise PilcoUserError(f"YAML syntax error: {error}", source) from None
-    if data is None:
-        raise PilcoUserError("the task file is empty", source, "see docs/task-reference.md")
+    paths in it (a plug-in's ``system.path``, the file it ``extends``) are relative to
+    ``directory``, by default the working directory."""
+    return _parse(text, source, directory, ())
+
+
+def _parse(text: str, source: str, directory: Path | None, chain: tuple[Path, ...]) -> Task:
+    data = resolve_extends(yaml_data(text, source), source, directory, chain)
     return task_from_data(data, source, directory)
-
-
-def _load_yaml(text: str, source: str) -> Any:
-    """``yaml.load(text, _TaskLoader)`` with ``source`` named in the loader's own errors."""
-    loader = _TaskLoader(text)  # checks the characters first: a NUL is a ReaderError
-    loader.source = source
-    try:
-        return loader.get_single_data()
-    finally:
-        loader.dispose()
 
 
 def task_from_data(data: Any, source: str = "<data>", directory: Path | None = None) -> Task:

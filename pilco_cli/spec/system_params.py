@@ -127,7 +127,7 @@ class PythonSystem(SystemModel):
     @classmethod
     def _absolute_path(cls, data: Any, info: ValidationInfo) -> Any:
         if isinstance(data, Mapping) and data.get("kind") == "python":
-            return {**data, "path": str(plugin_directory(data, info.context))}
+            return anchored_system(data, info.context)
         return data
 
     @model_validator(mode="after")
@@ -172,6 +172,18 @@ def plugin_directory(data: Mapping[str, Any], context: Mapping[str, Any] | None)
     base = Path((context or {}).get(TASK_DIRECTORY) or ".")
     path = data.get("path")
     return (base / path if isinstance(path, str) else base).resolve()
+
+
+def anchored_system(data: Mapping[str, Any], context: Mapping[str, Any] | None) -> dict[str, Any]:
+    """The system section ``data`` with its directory (:func:`plugin_directory`) made absolute
+    where it has one: a plug-in's (where its module is found) and a socket system's with a
+    server ``command`` (where the command runs); other sections as they are. Validation
+    anchors it to the task file's directory, and a task that extends another keeps the base's
+    (``spec/task_files.py``)."""
+    kind = data.get("kind")
+    if kind == "python" or (kind == "socket" and data.get("command")):
+        return {**data, "path": str(plugin_directory(data, context))}
+    return dict(data)
 
 
 DescribedSystemSpec = Annotated[
