@@ -174,6 +174,8 @@ def build_context(task: Task, seed: int | None = None) -> LearningContext:
         angle_indices=angle_indices,
         first_order_hold=first_order_hold,
         cost=cost_model(task, system, params, learned_indices),
+        model_variance=task.model.predictive_variance == "gp",
+        added_variance=tuple(task.model.added_variance or ()),
     )
     policy_config = PolicyConfig(u_max=u_max, **task.policy.fixed_settings())
 

@@ -50,6 +50,10 @@ class PropagationSetup:
       under first-order hold, then the action).
     - ``cost``: the immediate cost over x (section 3.6, eqs. 3.35-3.47),
       :class:`pilco_cli.costs.CostModel`.
+    - ``model_variance``: whether the GP's own predictive variance enters (eq. 2.26); without
+      it the model is the report's deterministic "non-parametric RBF network" (section 3.7.1).
+    - ``added_variance``: a constant added to the variance of each change Delta x (D entries,
+      or empty for none), the report's healing of the deterministic model.
     """
 
     state_dim: int
@@ -57,10 +61,14 @@ class PropagationSetup:
     angle_indices: tuple[int, ...]
     first_order_hold: bool
     cost: CostModel
+    model_variance: bool = True
+    added_variance: tuple[float, ...] = ()
 
     def __post_init__(self) -> None:
         if self.cost.state_dim != self.state_dim:
             raise ValueError(f"the cost is over {self.cost.state_dim} states, not {self.state_dim}")
+        if self.added_variance and len(self.added_variance) != self.state_dim:
+            raise ValueError(f"added_variance needs {self.state_dim} entries")
 
     @property
     def propagated_dim(self) -> int:
@@ -175,12 +183,17 @@ def successor_state(
 ) -> tuple[jnp.ndarray, jnp.ndarray]:
     """Joint p(v) -> p(s_t) through the dynamics GP (Figure 3.8, steps 3-4; eqs. 2.16-2.28, 3.3).
 
-    x_t = x_{t-1} + Delta; under first-order hold the new previous action is u_{t-1}.
+    x_t = x_{t-1} + Delta; under first-order hold the new previous action is u_{t-1}. The
+    variance of Delta is the setup's: with or without the model's own, plus the added constant.
     """
     d, f, ds = setup.state_dim, setup.action_dim, setup.propagated_dim
     g_idx = jnp.asarray(setup.gp_inputs)
     g_cov = v_cov[jnp.ix_(g_idx, g_idx)]
-    delta_mean, delta_cov, cov_g_delta = moment_match_core(dynamics, v_mean[g_idx], g_cov)
+    delta_mean, delta_cov, cov_g_delta = moment_match_core(
+        dynamics, v_mean[g_idx], g_cov, model_variance=setup.model_variance
+    )
+    if setup.added_variance:
+        delta_cov = delta_cov + jnp.diag(jnp.asarray(setup.added_variance))
     cov_v_delta = _chain(v_cov[:, g_idx], g_cov, cov_g_delta)
 
     # s_t = G v + H Delta.

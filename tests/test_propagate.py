@@ -102,6 +102,47 @@ def test_one_step_agrees_with_monte_carlo_of_each_stage(first_order_hold: bool) 
     _assert_moments(successor, new_mean, new_cov)
 
 
+def test_the_deterministic_model_and_its_added_variance_agree_with_monte_carlo() -> None:
+    """``model_variance=False``: Delta is the GP's mean function at the sampled inputs (the
+    "non-parametric RBF network"), with ``added_variance`` an independent Gaussian term."""
+    import dataclasses
+
+    base = cartpole_setup()
+    dynamics = random_dynamics(base, 40)
+    policy, config = random_rbf_policy(base)
+    rng = np.random.default_rng(11)
+    samples = SAMPLES // 4
+    root = rng.normal(size=(4, 4)) * 0.25
+    mean, cov = rng.normal(size=4) * 0.5, root @ root.T + 0.05 * np.eye(4)
+    v_mean, v_cov = (
+        np.asarray(a)
+        for a in state_action_joint(base, prepare_policy(policy, config), config, mean, cov)
+    )
+    v = rng.multivariate_normal(v_mean, v_cov, samples)
+    latent_mean, _ = gp.predict_core(dynamics, jnp.asarray(v[:, list(base.gp_inputs)]))
+    added = np.array([0.01, 0.02, 0.5, 0.03])
+    for variance in (np.zeros(4), added):
+        setup = dataclasses.replace(
+            base, model_variance=False, added_variance=tuple(variance) if variance.any() else ()
+        )
+        new_mean, new_cov = (np.asarray(a) for a in successor_state(setup, dynamics, v_mean, v_cov))
+        noise = np.sqrt(variance) * rng.standard_normal((samples, 4))
+        _assert_moments(v[:, :4] + np.asarray(latent_mean) + noise, new_mean, new_cov)
+    # From (nearly) a point, the deterministic model predicts (nearly) a point, or the added
+    # variance; the GP's own variance is much larger.
+    point = 1e-12 * np.eye(4)
+    for variance, setup in (
+        (np.zeros(4), dataclasses.replace(base, model_variance=False)),
+        (added, dataclasses.replace(base, model_variance=False, added_variance=tuple(added))),
+    ):
+        prediction = predict_trajectory(setup, 1, policy, config, dynamics, mean, point)
+        np.testing.assert_allclose(
+            np.asarray(prediction.state_cov[1]), np.diag(variance), atol=1e-9
+        )
+    with_model = predict_trajectory(base, 1, policy, config, dynamics, mean, point)
+    assert np.all(np.diag(np.asarray(with_model.state_cov[1])) > 1e-4)
+
+
 @pytest.mark.parametrize(("policy_kind", "first_order_hold"), [("rbf", False), ("linear", True)])
 def test_objective_gradient_matches_central_differences(
     policy_kind: str, first_order_hold: bool

@@ -86,8 +86,36 @@ DEPARTURES = {
 ENVIRONMENT_TASKS = {"gym-pendulum", "mujoco-inverted-pendulum", "mujoco-inverted-double-pendulum"}
 
 
+# The experiments of section 3.7.1 that replace one of PILCO's components (issue 34): each extends
+# a task and differs from it in these top-level keys only.
+VARIANTS = {
+    "cartpole-quadratic-cost": ("cartpole", {"name", "reproduces", "cost"}),
+    "cartpole-deterministic-model": ("cartpole", {"name", "model"}),
+    "cartpole-deterministic-model-noise": ("cartpole-deterministic-model", {"name", "model"}),
+}
+
+
 def test_every_shipped_task_is_checked_here() -> None:
-    assert {path.stem for path in TASK_FILES} == set(REPORT) | ENVIRONMENT_TASKS
+    assert {path.stem for path in TASK_FILES} == set(REPORT) | ENVIRONMENT_TASKS | set(VARIANTS)
+
+
+@pytest.mark.parametrize("name", sorted(VARIANTS))
+def test_a_shipped_variant_changes_only_its_component(name: str) -> None:
+    base_name, changed = VARIANTS[name]
+    variant = load_task(ROOT / "tasks" / f"{name}.yaml").model_dump()
+    base = load_task(ROOT / "tasks" / f"{base_name}.yaml").model_dump()
+    assert variant["name"] == name
+    assert {key for key in variant if variant[key] != base[key]} == changed
+    if name == "cartpole-quadratic-cost":
+        assert (variant["cost"]["kind"], variant["cost"]["exploration"]) == ("quadratic", 0.0)
+        assert variant["cost"]["width"] == base["cost"]["width"]
+    if "model" in changed:
+        keys = {key for key in variant["model"] if variant["model"][key] != base["model"][key]}
+        expected = "added_variance" if name.endswith("-noise") else "predictive_variance"
+        assert keys == {expected}
+    assert load_task(
+        ROOT / "tasks" / "cartpole-deterministic-model-noise.yaml"
+    ).model.added_variance
 
 
 @pytest.mark.parametrize("name", sorted(REPORT))

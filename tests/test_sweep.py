@@ -27,9 +27,9 @@ from hypothesis import strategies as st
 
 from pilco_cli.cli import main
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.spec import load_task
+from pilco_cli.spec import dump_task, load_task
 from pilco_cli.store import RunDirectory
-from pilco_cli.sweep.manifest import COMPLETE, FAILED, read_manifest
+from pilco_cli.sweep.manifest import COMPLETE, FAILED, Manifest, read_manifest
 from pilco_cli.sweep.plan import parse_grid, parse_seeds, resolve_variants, variant_name
 from pilco_cli.sweep.summary import statistics, step_curves
 
@@ -231,6 +231,24 @@ def test_sweep_report_statistics_are_those_of_the_run_files(swept, capsys) -> No
     assert data["reproduces"] == "3.2"
     assert "Table 3.2" in (report / "summary.md").read_text()
     assert [r["state"] for r in data["incomplete"]] == [FAILED, FAILED]
+
+
+def test_a_manifest_of_an_earlier_version_describes_the_same_sweep() -> None:
+    """A task dumped before a setting existed (here: without model.predictive_variance and
+    model.added_variance, which take their defaults) is the same task; another value is not."""
+    task = load_task(Path(__file__).resolve().parent.parent / "tasks" / "cartpole.yaml")
+    text = dump_task(task)
+    older = yaml.safe_load(text)
+    for key in ("predictive_variance", "added_variance"):
+        del older["model"][key]
+
+    def manifest(task_yaml: str) -> Manifest:
+        return Manifest("cartpole", "tasks/cartpole.yaml", task_yaml, {}, {}, 1, None, [])
+
+    assert manifest(text).same_sweep_as(manifest(yaml.safe_dump(older))) == []
+    older["cost"]["width"] = 0.3
+    assert manifest(text).same_sweep_as(manifest(yaml.safe_dump(older))) == ["task_yaml"]
+    assert manifest(text).same_sweep_as(manifest("name: [")) == ["task_yaml"]
 
 
 @pytest.mark.slow

@@ -2,7 +2,7 @@
 
 A task file names the table it reproduces (``reproduces: "3.2"``); ``pilco report`` of a sweep
 then shows the table's row beside the statistics over seeds. The values are the report's
-(Tables 3.2, 3.3 and 3.9-3.12): interaction time (the experience the final policy was learned
+(Tables 3.2, 3.3, 3.6, 3.7 and 3.9-3.12): interaction time (the experience the final policy was learned
 from), "learned after" (interaction time and trials), success and failure rates over 1,000 test
 rollouts and the expected long-term cost V(x0), where the table gives them (None where not).
 """
@@ -11,7 +11,7 @@ from __future__ import annotations
 
 from typing import Any, Literal
 
-ReportTable = Literal["3.2", "3.3", "3.9", "3.10", "3.11", "3.12"]
+ReportTable = Literal["3.2", "3.3", "3.6", "3.7", "3.9", "3.10", "3.11", "3.12"]
 
 REPORT_TABLES: dict[str, dict[str, Any]] = {
     "3.2": {
@@ -31,6 +31,24 @@ REPORT_TABLES: dict[str, dict[str, Any]] = {
         "success_rate": 0.918,
         "failure_rate": 0.076,
         "V": 10.5,
+    },
+    "3.6": {
+        "title": "cart-pole hardware",
+        "interaction_time_s": 17.5,
+        "learned_after_s": 17.5,
+        "learned_after_trials": 7,
+        "success_rate": None,
+        "failure_rate": None,
+        "V": 8.2,
+    },
+    "3.7": {
+        "title": "cart-pole, quadratic cost (V in the quadratic cost)",
+        "interaction_time_s": 46.1,
+        "learned_after_s": 22.2,
+        "learned_after_trials": 6,
+        "success_rate": 0.978,
+        "failure_rate": 0.019,
+        "V": 13.8,
     },
     "3.9": {
         "title": "Pendubot, one actuator",

@@ -20,6 +20,7 @@ from pilco_cli.spec._base import (
     GPPointCount,
     GrowthFactor,
     IterationCount,
+    NonNegativeNumber,
     Number,
     PositiveNumber,
     RestartCount,
@@ -278,6 +279,20 @@ class ModelSpec(SpecModel):
         "barrier penalises the GP's marginal likelihood.",
     )
     sparse: SparseSpec = spec_field(SparseSpec(), description="Sparse GP settings (section 3.8.1).")
+    predictive_variance: Literal["gp", "zero"] = spec_field(
+        "gp",
+        description="The model's own uncertainty in long-term predictions: `gp`, the GP's "
+        "predictive variance (eq. 2.26); `zero`, none, which makes the model the report's "
+        "deterministic 'non-parametric RBF network' (section 3.7.1): it propagates only the "
+        "uncertainty of its inputs.",
+    )
+    added_variance: tuple[NonNegativeNumber, ...] | None = spec_field(
+        None,
+        description="A constant added to the predicted variance of each learned state entry's "
+        "change at every step, one per model.learned_state entry: the report's healing of the "
+        "deterministic model (section 3.7.1). Default: none.",
+        unit="state unit^2",
+    )
 
     def fit_options(self) -> dict[str, float]:
         """Keyword arguments of :func:`pilco_cli.gp.fit` set by the task."""

@@ -233,6 +233,13 @@ class Task(SpecModel):
                 )
         if len(set(split)) != len(split):
             raise FieldError("optimizer.start_split", "lists a state twice", "list each once")
+        added = self.model.added_variance
+        if added is not None and len(added) != len(learned):
+            raise FieldError(
+                "model.added_variance",
+                f"has {len(added)} entries, model.learned_state has {len(learned)}",
+                f"give one variance for each of {', '.join(learned)}",
+            )
         for name in self.evaluation.abort:
             if name not in layout.state_names:
                 raise FieldError(

@@ -82,16 +82,32 @@ class Manifest:
         return None
 
     def same_sweep_as(self, other: Manifest) -> list[str]:
-        """The parts in which ``other`` describes another sweep than this one (empty if none)."""
-        return [
+        """The parts in which ``other`` describes another sweep than this one (empty if none).
+        The tasks are compared as tasks, not as text: one written by an earlier version, without
+        the settings added since (which take their defaults), is the same task."""
+        differing = [
             name
-            for name in ("task_yaml", "set", "grid", "cpus_per_run", "curve_rollouts")
+            for name in ("set", "grid", "cpus_per_run", "curve_rollouts")
             if getattr(self, name) != getattr(other, name)
         ]
+        if not _same_task(self.task_yaml, other.task_yaml):
+            differing.insert(0, "task_yaml")
+        return differing
 
     def to_json(self) -> str:
         data = asdict(self)
         return json.dumps(data, indent=2, sort_keys=False, allow_nan=False) + "\n"
+
+
+def _same_task(first: str, second: str) -> bool:
+    if first == second:
+        return True
+    from pilco_cli.spec import parse_task
+
+    try:
+        return parse_task(first).model_dump() == parse_task(second).model_dump()
+    except PilcoUserError:
+        return False
 
 
 def manifest_path(sweep_dir: Path) -> Path:
