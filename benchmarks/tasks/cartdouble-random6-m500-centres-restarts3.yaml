@@ -9,78 +9,8 @@
 # step 19): a slower swing-up, as in the report's Fig. 3.30. Restarts let the first searches pick
 # such an optimum; later a fresh start no longer wins (search 22: 35.7 against the warm 31.7).
 # Runs the searches in two threads: give the process both cores.
-# Experiment (benchmarks): benchmarks/tasks/cartdouble-random6-m500.yaml with the initial RBF centres
-# drawn with footnote 20's variance 0.1 around the mean policy input at x0, instead of from the
-# policy input's distribution under p(x0) (variance 0.01, and ~5e-5 for the cosines of the hanging
-# links): 200 centres within +-0.1 of each other are nearly the same basis function.
-# Cart-double pendulum swing-up and balancing with zero-order-hold control.
-# Report: section 3.7.3, Table C.3 (parameters) and Table 3.11 (results: 99.1 % success,
-# 0.9 % failures).
-# State order [x, dx, dtheta2, dtheta3, theta2, theta3]; angles anticlockwise from upright.
+extends: ../../tasks/cartdouble.yaml
 name: cartdouble-random6-m500-centres-restarts3
-seed: 0
-system:
-  kind: cartdouble
-  m1: 0.5          # kg, cart (Table C.3)
-  m2: 0.5          # kg, inner pendulum
-  m3: 0.5          # kg, outer pendulum
-  l2: 0.6          # m
-  l3: 0.6          # m
-  b: 0.1           # N s/m, cart friction (appendix B.3)
-  g: 9.82          # m/s^2
-dt: 0.075          # s (Table C.3)
-control:
-  hold: zero_order
-  u_max: [20.0]    # N; Table C.3 writes "u in [-20, 20] Nm" but u is a force on the cart
-initial_state:
-  mean: [0.0, 0.0, 0.0, 0.0, 3.141592653589793, 3.141592653589793]  # pendulums down (Table C.3)
-  covariance: {diagonal: [0.01, 0.01, 0.01, 0.01, 0.01, 0.01]}      # Sigma_0 = 1e-2 I
-# std per state entry. The report simulates an idealised system without noise; we keep
-# a small noise (1 mm, 1 mrad) so the GPs stay well posed. 0.01 (PILCO's software default)
-# biases the GP near the upright, where the data barely move: errors in variables, the
-# noise in z_t appears in both input and target, so the model learns a mean reversion
-# that is not there (cart-pole: d(Delta theta)/d theta 0.164 vs 0.202 true) and the
-# learned balance is underdamped (benchmarks/results/cartpole-noise-0.01.md).
-measurement_noise: [0.001, 0.001, 0.001, 0.001, 0.001, 0.001]
-cost:
-  kind: saturating
-  width: 0.5       # m, 1/a = 0.5 m (section 3.7.3; Table C.3: 1/a^2 = 1/4 m^2, consistent)
-  exploration: -0.2  # b (Table C.3)
-  target: [0.0, null, null, null, 0.0, 0.0]  # x = 0, theta2 = theta3 = 0 (Table C.3)
-horizon:
-  initial: 3.0     # s, T_init = 40 steps (Table C.3)
-  max: 7.425       # s, T_max = 99 steps (Table C.3)
-  growth: 1.25
-  grow_below: 0.2
-policy:
-  kind: rbf
-  basis_functions: 200  # Table C.3
-  centre_variance: 0.1  # footnote 20 of section 3.7
-random_rollouts:
-  # Not given: six rollouts of T_init (18 s, 240 points), as benchmarks/tasks/pendubot-random6.yaml
-  # (where six instead of one let the searches leave the spinning optimum).
-  count: 6
-  duration: 3.0
-policy_searches: 25  # PS (Table C.3)
-model:
-  # Table C.3 gives 300. On the Pendubot 250 inducing inputs inflated the predicted spread
-  # (benchmarks/notes/pendubot-random1.md: state std at step 15 3-5 times the full GP's) and kept the
-  # horizon from growing; the cart-double's predictions lose the angles at 0.8 s while its trials
-  # reach the target at ~1 s (benchmarks/notes/cartdouble-random1.md).
-  sparse: {inducing_points: 500, threshold: 500}
+reproduces: null   # an experiment: no row of Table 3.11
 optimizer:
-  # Not given by the report: our choices.
-  gp_iterations: 300
-  policy_iterations: 150
-  policy_restarts: 3
-evaluation:
-  rollouts: 1000
-  # Section 3.7.3: "1,000 controlled trajectories of 20 s length each"; 20 s is 266.7 steps of
-  # 0.075 s, so we simulate 267 steps = 20.025 s.
-  duration: 20.025
-  # Fig. 3.30(a): four classes; the report gives 6 cm (success) and l3 = 60 cm (failure, the
-  # yellow bars' edge). The 10 cm middle edge is our choice, as for the cart-pole.
-  distance_bins: [0.06, 0.1, 0.6]
-  success_distance: 0.06  # m, Table 3.11: success d <= 6 cm
-  failure_distance: 0.6   # m, Table 3.11: failure d > l3
-  abort: {}
+  restart_patience: null  # restarts until the first predicted success (the shipped task: 3)

@@ -1,64 +1,7 @@
 # Experiment (benchmarks): tasks/cartpole.yaml with p(x0) split along theta in the policy search
-# (optimizer.start_split). Cart-pole swing-up and balancing with zero-order-hold control.
-# Report: section 3.7.1, Table C.1 (parameters) and Table 3.2 (results: 98.3 % success, 1.5 % fail).
-# State order [x, dx, dtheta, theta]; theta is measured anticlockwise from hanging down.
+# (optimizer.start_split).
+extends: ../../tasks/cartpole.yaml
 name: cartpole-split-theta
-seed: 0
-system:
-  kind: cartpole
-  m1: 0.5          # kg, mass of the cart (Table C.1; its caption garbles it as "M")
-  m2: 0.5          # kg, mass of the pendulum (Table C.1 garbles the symbol as "l")
-  l: 0.6           # m
-  b: 0.1           # N s/m, cart friction (appendix B.1)
-  g: 9.82          # m/s^2
-dt: 0.1            # s (Table C.1)
-control:
-  hold: zero_order
-  u_max: [10.0]    # N, u in [-10, 10] N (Table C.1)
-initial_state:
-  mean: [0.0, 0.0, 0.0, 0.0]                          # pendulum hanging down (Table C.1)
-  covariance: {diagonal: [0.01, 0.01, 0.01, 0.01]}    # Sigma_0 = 1e-2 I (Table C.1)
-# std per state entry. The report simulates an idealised system without noise; we keep
-# a small noise (1 mm, 1 mrad) so the GPs stay well posed. 0.01 (PILCO's software default)
-# biases the GP near the upright, where the data barely move: errors in variables, the
-# noise in z_t appears in both input and target, so the model learns a mean reversion
-# that is not there (cart-pole: d(Delta theta)/d theta 0.164 vs 0.202 true) and the
-# learned balance is underdamped (benchmarks/results/cartpole-noise-0.01.md).
-measurement_noise: [0.001, 0.001, 0.001, 0.001]
-cost:
-  kind: saturating
-  width: 0.25      # m, 1/a = 0.25 m (section 3.7.1; Table C.1: 1/a^2 = 1/16 m^2, consistent)
-  exploration: -0.2  # b (Table C.1)
-  target: [0.0, null, null, 3.141592653589793]  # x = 0, theta = pi (Table C.1)
-horizon:
-  initial: 2.5     # s, T_init (Table C.1)
-  max: 6.3         # s, T_max (Table C.1)
-  growth: 1.25     # Algorithm 2 line 9
-  grow_below: 0.2  # section 3.7, "small below 0.2"
-policy:
-  kind: rbf
-  basis_functions: 100  # Table C.1
-random_rollouts:
-  count: 1         # "a single random initial trajectory" (section 3.7.1, Fig. 3.16(a))
-  duration: 2.5    # s, Fig. 3.16(a): "policy based on 2.5 s experience"
-policy_searches: 12  # PS (Table C.1)
-model:
-  # Table C.1 lists no sparse GP (Tables C.2 and C.3 do). The full GP throughout makes the last
-  # searches (n = 450-575 points, value and gradient ~1 s) take the whole run to ~16 min on 2
-  # cores, over the 15-minute budget; above 400 points the model is therefore the FITC sparse GP
-  # with 300 inducing inputs (section 3.8.1; PILCO's software also uses 300 for the cart-pole),
-  # whose objective costs what a 300-point full GP costs (benchmarks/results/cartpole-full-gp.md).
-  sparse: {inducing_points: 300, threshold: 400}
+reproduces: null   # an experiment: no row of Table 3.2
 optimizer:
-  # Not given by the report: our choices.
-  gp_iterations: 300
-  policy_iterations: 150
-  start_split: [theta]
-  policy_restarts: 1  # a second search from a perturbed start, in a second thread
-evaluation:
-  rollouts: 1000   # Algorithm 3
-  duration: 6.3    # s; not stated: our choice, T_max, the span of Fig. 3.15
-  distance_bins: [0.03, 0.1, 0.6]  # m, Fig. 3.14: 3 cm, 10 cm, 60 cm
-  success_distance: 0.03           # m, Table 3.2: success d <= 3 cm
-  failure_distance: 0.6            # m, Table 3.2: failure d > l = 0.6 m
-  abort: {}
+  policy_iterations: 150  # tasks/cartpole.yaml: 120, for the run time (its comment says why)
