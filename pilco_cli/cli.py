@@ -268,6 +268,7 @@ def evaluate(
     seed: opt.TestSeed = None,
     search: opt.Search = None,
     all_searches: opt.AllSearches = False,
+    start: opt.Start = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Test a learned policy on many rollouts (Algorithm 3).
@@ -277,6 +278,8 @@ def evaluate(
     on stderr; the last search's evaluation is stored with the learning curve (evaluation/curve:
     interaction time, success and failure rates and V per search), and --json adds the key
     "curve". An evaluation without --all-searches replaces the stored one and drops its curve.
+    With --start NAME the rollouts start from that stage of the task's continuation; that
+    evaluation is printed and not stored.
     """
     from rich.console import Console
 
@@ -294,6 +297,11 @@ def evaluate(
             "--all-searches tests every search, --search one",
             fix="pass one of --all-searches and --search",
         )
+    if all_searches and start is not None:
+        raise PilcoUserError(
+            "--all-searches stores a learning curve from p(x0), --start tests from a stage",
+            fix="pass one of --all-searches and --start",
+        )
 
     def show_search(done: int, total: int, summary: dict) -> None:
         typer.echo(search_evaluation_line(done, total, summary), err=True)
@@ -308,15 +316,23 @@ def evaluate(
             )
         else:
             result = evaluate_run(
-                run, rollouts=rollouts, seed=seed, search=search, on_rollouts=show_rollouts
+                run,
+                rollouts=rollouts,
+                seed=seed,
+                search=search,
+                on_rollouts=show_rollouts,
+                start=start,
             )
-        run.write_evaluation(result, curve)
+        if start is None:
+            run.write_evaluation(result, curve)
     if as_json:
-        shown = json_summary(result.summary)
+        shown = {**json_summary(result.summary), "start": result.summary["start"]}
         typer.echo(json.dumps(shown if curve is None else {**shown, "curve": json_curve(curve)}))
         return
     console = Console()
     title = f"{run.path.name}: policy of search {result.summary['search']}"
+    if start is not None:
+        title += f", from the start distribution '{start}' (not stored)"
     console.print(key_value_table(title, summary_rows(result.summary)))
     if curve is not None:
         console.print(curve_table(curve))
@@ -333,13 +349,24 @@ def report(
         bool,
         typer.Option("--animate", help="Also write animation.gif of a few test rollouts."),
     ] = False,
+    predict_from: Annotated[
+        str | None,
+        typer.Option(
+            "--predict-from",
+            metavar="X0",
+            help="Also write prediction_from_start.png: the last search's prediction from this "
+            "start state (comma-separated, the system's state order; e.g. -4,0,0,0) beside "
+            "rollouts on the system from it (Figure 3.20).",
+        ),
+    ] = None,
 ) -> None:
     """Draw the figures and a summary of an evaluated run or of a sweep.
 
     Of a run: PNG figures of the distance histogram, the predicted and empirical cost quantiles
     and the learning progress (Figures 3.14-3.16), the learning curve where `pilco evaluate
     --all-searches` stored one, and summary.md with the rows of Table 3.2, in RUN_DIR/report/ or
-    --out; --animate adds an animated GIF of test rollouts. Of a sweep: per variant the median,
+    --out; --animate adds an animated GIF of test rollouts, --predict-from X0 the prediction
+    from X0 beside the system's trajectories (Figure 3.20). Of a sweep: per variant the median,
     interquartile range, minimum and maximum over seeds, the learning curves over seeds
     (learning_curves.png), summary.md and summary.json, in SWEEP_DIR/report/ or --out.
     """
@@ -350,9 +377,10 @@ def report(
     if is_sweep(run_dir):
         from pilco_cli.sweep.summary import write_sweep_report
 
-        if animate:
+        if animate or predict_from is not None:
+            option = "--animate" if animate else "--predict-from"
             raise PilcoUserError(
-                "--animate draws the rollouts of one run",
+                f"{option} draws the rollouts of one run",
                 where=str(run_dir),
                 fix="pass one run directory of the sweep, SWEEP_DIR/VARIANT/seed-S",
             )
@@ -363,11 +391,22 @@ def report(
 
         run = _open_run(run_dir)
         with run:
+            prediction = None
+            if predict_from is not None:  # a bad start is refused before anything is written
+                from pilco_cli.prediction_figure import write_prediction_from
+
+                prepare_report_directory(target)
+                prediction = write_prediction_from(run, predict_from, target)
             written = write_report(run, target)
             if animate:
                 from pilco_cli.animate import write_animation
 
                 written.append(write_animation(run, target / "animation.gif"))
+            if prediction is not None:
+                path, text = prediction
+                written.append(path)
+                summary = target / "summary.md"
+                summary.write_text(summary.read_text() + "\n" + text)
     for path in written:
         typer.echo(str(path))
 

@@ -10,7 +10,7 @@ therefore draws exactly what an uninterrupted run draws.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from enum import IntEnum
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -37,6 +37,7 @@ class Stream(IntEnum):
     GP_FIT = 4
     EVALUATION = 5
     SPARSE_FIT = 6
+    PEGASUS_SCENARIOS = 7
 
 
 def stream_rng(seed: int, stream: Stream, index: int = 0) -> np.random.Generator:
@@ -91,6 +92,46 @@ class LearningContext:
         """
         grown = math.ceil(self.task.horizon.growth * horizon - 1e-9)
         return min(max(grown, horizon + 1), self.max_horizon)
+
+    def propagated_start(self, mean: np.ndarray, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """p(s_0) of the start N(``mean``, ``cov``) over the system's state: its learned entries,
+        followed under first-order hold by the previous action u_{-1} = 0 (no variance)."""
+        return _propagated_start(
+            mean, cov, self.learned_indices, len(self.task.control.u_max), self.first_order_hold
+        )
+
+    @property
+    def stage_names(self) -> tuple[str, ...]:
+        """The names of the start distributions learning goes through (``initial_state``'s
+        continuation, then "task"), in order."""
+        return tuple(name for name, _, _ in self.task.initial_state.stages())
+
+    def stage_index(self, name: str) -> int:
+        """The index of the stage called ``name``; an unknown name is a PilcoUserError."""
+        from pilco_cli.errors import PilcoUserError
+
+        if name not in self.stage_names:
+            raise PilcoUserError(
+                f"the task has no start distribution '{name}'",
+                where="--start",
+                fix=f"use one of {', '.join(self.stage_names)}",
+            )
+        return self.stage_names.index(name)
+
+    def at_stage(self, index: int) -> LearningContext:
+        """This context with stage ``index``'s start distribution as p(x_0) (section 3.7.1,
+        continuation); the last stage is the task's own p(x_0), this context itself."""
+        name, mean, cov = self.task.initial_state.stages()[index]
+        if name == "task":
+            return self
+        s_mean, s_cov = self.propagated_start(mean, cov)
+        return replace(
+            self,
+            initial_mean=s_mean,
+            initial_cov=s_cov,
+            system_initial_mean=mean,
+            system_initial_cov=cov,
+        )
 
     def start_components(self) -> tuple[np.ndarray, np.ndarray]:
         """p(s_0) as the policy search sees it: one Gaussian, or the equal-weight mixture of
@@ -181,15 +222,7 @@ def build_context(task: Task, seed: int | None = None) -> LearningContext:
 
     mean = np.asarray(task.initial_state.mean, dtype=np.float64)
     cov = task.initial_state.covariance_matrix()
-    x_mean = mean[list(learned_indices)]
-    x_cov = cov[np.ix_(learned_indices, learned_indices)]
-    if first_order_hold:
-        f = len(u_max)
-        s_mean = np.concatenate([x_mean, np.zeros(f)])
-        s_cov = np.zeros((k + f, k + f))
-        s_cov[:k, :k] = x_cov
-    else:
-        s_mean, s_cov = x_mean, x_cov
+    s_mean, s_cov = _propagated_start(mean, cov, learned_indices, len(u_max), first_order_hold)
     return LearningContext(
         task=task,
         seed=int(task.seed if seed is None else seed),
@@ -204,6 +237,26 @@ def build_context(task: Task, seed: int | None = None) -> LearningContext:
         system_initial_mean=mean,
         system_initial_cov=cov,
     )
+
+
+def _propagated_start(
+    mean: np.ndarray,
+    cov: np.ndarray,
+    learned_indices: tuple[int, ...],
+    action_dim: int,
+    first_order_hold: bool,
+) -> tuple[np.ndarray, np.ndarray]:
+    """:meth:`LearningContext.propagated_start` from its parts."""
+    mean, cov = np.asarray(mean, dtype=np.float64), np.asarray(cov, dtype=np.float64)
+    x_mean = mean[list(learned_indices)]
+    x_cov = cov[np.ix_(learned_indices, learned_indices)]
+    if not first_order_hold:
+        return x_mean, x_cov
+    k = len(learned_indices)
+    s_mean = np.concatenate([x_mean, np.zeros(action_dim)])
+    s_cov = np.zeros((k + action_dim, k + action_dim))
+    s_cov[:k, :k] = x_cov
+    return s_mean, s_cov
 
 
 def run_context(run: RunDirectory, seed: int | None = None) -> LearningContext:

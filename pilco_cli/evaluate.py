@@ -218,11 +218,15 @@ def evaluate_run(
     seed: int | None = None,
     search: int | None = None,
     on_rollouts: Callable[[int, int], None] | None = None,
+    start: str | None = None,
 ) -> EvaluationRecord:
-    """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction;
+    """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction,
+    from p(x_0) or from the continuation stage named ``start`` (both rollouts and prediction);
     ``on_rollouts(done, R)`` follows the rollouts of a system that runs them a group at a time
     (a Gymnasium environment, a rig)."""
     context = run_context(run)
+    if start is not None:
+        context = context.at_stage(context.stage_index(start))
     task = context.task
     index = _search_index(run, search)
     steps = context.steps(task.evaluation.duration)
@@ -254,6 +258,7 @@ def evaluate_run(
         "V_predicted": float(cost_mean.sum()),
         "V_empirical": float(cost.sum(axis=1).mean()),
         "evaluation_duration_s": float(steps * context.dt),
+        "start": "task" if start is None else start,
     }
     return EvaluationRecord(
         states=states,

@@ -63,11 +63,14 @@ def interact(
     rng: np.random.Generator,
     count: int = 1,
     on_rollouts: Callable[[int, int], None] | None = None,
+    start: tuple[np.ndarray, np.ndarray] | None = None,
 ) -> Rollouts:
-    """Apply a controller to the system from x_0 ~ p(x_0) (Algorithm 2, line 11);
+    """Apply a controller to the system from x_0 ~ p(x_0) (Algorithm 2, line 11), or from
+    x_0 ~ N(``start``) (mean, covariance over the system's state: a stage of a continuation);
     ``on_rollouts(done, count)`` follows a system that runs the rollouts a group at a time
     (:mod:`pilco_cli.systems.external`)."""
-    x0 = rng.multivariate_normal(context.system_initial_mean, context.system_initial_cov, count)
+    mean, cov = start or (context.system_initial_mean, context.system_initial_cov)
+    x0 = rng.multivariate_normal(mean, cov, count)
     return simulate(
         context.system,
         context.params,

@@ -101,6 +101,16 @@ Search = Annotated[
         help="Policy search to test, numbered from 0 as searches/NNN (default: the last).",
     ),
 ]
+Start = Annotated[
+    str | None,
+    typer.Option(
+        "--start",
+        metavar="NAME",
+        help="Test from this start distribution of the task's continuation "
+        "(initial_state.continuation) instead of p(x0); printed, not stored (the stored "
+        "evaluation is from p(x0)).",
+    ),
+]
 AllSearches = Annotated[
     bool,
     typer.Option(

@@ -225,6 +225,11 @@ class SearchSummary(NamedTuple):
     recovered: str  # "" when nothing needed recovering
     restarts: int  # fresh restarts besides the warm start
     winner: int  # which start won (0: the warm start)
+    # The start distribution of the search and of the next one, as indices into the task's
+    # stages (``initial_state.stages()``: its continuation, then p(x_0)); a run written before
+    # continuations existed has none: 0, p(x_0) itself.
+    stage: int = 0
+    next_stage: int = 0
 
     @classmethod
     def from_tree(cls, tree: dict) -> SearchSummary:
@@ -442,5 +447,9 @@ class Amendment(NamedTuple):
 
 
 def _members(record_type: Any, tree: dict) -> Any:
-    """The record of type ``record_type`` (a NamedTuple) from the members of a stored group."""
-    return record_type(**{name: tree[name] for name in record_type._fields})
+    """The record of type ``record_type`` (a NamedTuple) from the members of a stored group; a
+    member with a default may be missing (a group written before the member existed)."""
+    defaults = record_type._field_defaults
+    return record_type(
+        **{name: tree[name] for name in record_type._fields if name in tree or name not in defaults}
+    )

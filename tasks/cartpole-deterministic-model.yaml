@@ -5,5 +5,6 @@
 # The report found that it fails: the policy keeps the pendulum down. No table gives numbers.
 extends: cartpole.yaml
 name: cartpole-deterministic-model
+reproduces: null   # no table of the report gives its numbers
 model:
   predictive_variance: zero

@@ -43,7 +43,8 @@ LAYERS: tuple[tuple[str, ...], ...] = (
         "pilco_cli.learn.data",
         "pilco_cli.learn.__init__",
     ),
-    ("pilco_cli.propagate",),  # long-term prediction and the objective
+    # long-term prediction and the objective; PEGASUS, its sampled alternative
+    ("pilco_cli.propagate", "pilco_cli.pegasus"),
     # nested dicts as HDF5 groups, the checksums of groups, assembling a new run directory
     ("pilco_cli.integrity", "pilco_cli.staging", "pilco_cli.h5tree"),
     # durable files; the layout of run.h5; checking a run
@@ -53,7 +54,7 @@ LAYERS: tuple[tuple[str, ...], ...] = (
     ("pilco_cli.interaction",),  # controllers applied to the system, the incurred cost
     ("pilco_cli.learn",),  # Algorithm 2 and the policy search
     ("pilco_cli.evaluate",),  # Algorithm 3
-    ("pilco_cli.report", "pilco_cli.animate"),  # figures, the summary, animations
+    ("pilco_cli.report", "pilco_cli.animate", "pilco_cli.prediction_figure"),  # figures, summary
     ("pilco_cli.progress",),  # live display and tables
     ("pilco_cli.sweep",),  # many runs as Ray tasks, and their statistics
     ("pilco_cli.cli", "pilco_cli.options"),  # the command line and its options

@@ -90,8 +90,13 @@ ENVIRONMENT_TASKS = {"gym-pendulum", "mujoco-inverted-pendulum", "mujoco-inverte
 # a task and differs from it in these top-level keys only.
 VARIANTS = {
     "cartpole-quadratic-cost": ("cartpole", {"name", "reproduces", "cost"}),
-    "cartpole-deterministic-model": ("cartpole", {"name", "model"}),
+    "cartpole-deterministic-model": ("cartpole", {"name", "reproduces", "model"}),
     "cartpole-deterministic-model-noise": ("cartpole-deterministic-model", {"name", "model"}),
+    "cartpole-pegasus": ("cartpole", {"name", "reproduces", "propagation"}),
+    "cartpole-position-independent": (
+        "cartpole",
+        {"name", "reproduces", "initial_state", "policy"},
+    ),
 }
 
 
@@ -113,9 +118,18 @@ def test_a_shipped_variant_changes_only_its_component(name: str) -> None:
         keys = {key for key in variant["model"] if variant["model"][key] != base["model"][key]}
         expected = "added_variance" if name.endswith("-noise") else "predictive_variance"
         assert keys == {expected}
-    assert load_task(
-        ROOT / "tasks" / "cartpole-deterministic-model-noise.yaml"
-    ).model.added_variance
+    if "model" in changed:
+        from pilco_cli.context import build_context
+
+        setup = build_context(load_task(ROOT / "tasks" / f"{name}.yaml")).setup
+        assert setup.model_variance is False
+        assert setup.added_variance == tuple(variant["model"]["added_variance"] or ())
+    if name == "cartpole-position-independent":  # Table 3.4 and its text
+        stages = load_task(ROOT / "tasks" / f"{name}.yaml").initial_state.stages()
+        assert [stage[0] for stage in stages] == ["narrow", "task"]
+        np.testing.assert_array_equal(stages[0][2], 1e-2 * np.eye(4))
+        np.testing.assert_array_equal(stages[1][2], np.diag([5.0, 1e-2, 1e-2, 1e-2]))
+        assert variant["policy"]["basis_functions"] == 200
 
 
 @pytest.mark.parametrize("name", sorted(REPORT))

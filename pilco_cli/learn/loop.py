@@ -31,6 +31,7 @@ from pilco_cli.interaction import (
 )
 from pilco_cli.learn.data import training_set
 from pilco_cli.learn.policy_search import SearchResult, search_policy
+from pilco_cli.pegasus import draw_scenarios, target_noise_variance
 from pilco_cli.record import (
     OptimizerTrace,
     Prediction,
@@ -56,10 +57,11 @@ class WarmStart(NamedTuple):
     horizon: int  # steps
     hyperparameters: Any  # of the previous dynamics GP, or None
     inducing_inputs: np.ndarray | None  # of the previous sparse GP, or None
+    stage: int = 0  # the start distribution (LearningContext.at_stage) of the next search
 
     @classmethod
     def initial(cls, context: LearningContext) -> WarmStart:
-        return cls(context.initial_policy(), context.initial_horizon, None, None)
+        return cls(context.initial_policy(), context.initial_horizon, None, None, 0)
 
     @classmethod
     def after(cls, search: SearchRecord) -> WarmStart:
@@ -69,6 +71,7 @@ class WarmStart(NamedTuple):
             int(search.summary.next_horizon),
             model.hyperparameters,
             model.inducing_inputs,
+            int(search.summary.next_stage),
         )
 
 
@@ -84,6 +87,7 @@ def collect_random_rollouts(
     ``count`` defaults to the task's J; rollout j draws from the random-rollout stream j.
     """
     task = context.task
+    context = context.at_stage(0)  # a continuation's random rollouts start from its first stage
     count = task.random_rollouts.count if count is None else int(count)
     random_done = sum(1 for r in run.rollouts() if r.kind == "random")
     steps = context.steps(task.random_rollouts.duration)
@@ -111,24 +115,28 @@ def train(
 
     done = run.search_indices()
     summaries = run.search_summaries()
-    warm = WarmStart.initial(context)
+    warm = WarmStart.initial(context.at_stage(0))
     if done:
-        warm = WarmStart.after(run.search(done[-1]))
+        last = run.search(done[-1])
+        warm = WarmStart.after(last)
         policy_rollouts = sum(1 for r in run.rollouts() if r.kind == "policy")
         if policy_rollouts < len(done):
-            _apply_policy(context, run, warm.policy, len(done) - 1, warm.horizon, on_event)
+            trial_context = context.at_stage(int(last.summary.stage))
+            _apply_policy(trial_context, run, warm.policy, len(done) - 1, warm.horizon, on_event)
 
     for search in range(len(done), task.policy_searches):
         restarts = restarts_for_next_search(summaries, task)
-        record, model = _one_search(context, run, search, warm, restarts, on_event)
+        stage_context = context.at_stage(warm.stage)
+        record, model = _one_search(stage_context, run, search, warm, restarts, on_event)
         warm = WarmStart(
             record.policy,
             record.summary.next_horizon,
             model.hyperparameters,
             model.inducing_inputs,
+            record.summary.next_stage,
         )
         summaries.append(record.summary)
-        _apply_policy(context, run, warm.policy, search, warm.horizon, on_event)
+        _apply_policy(stage_context, run, warm.policy, search, warm.horizon, on_event)
     return summaries
 
 
@@ -198,7 +206,8 @@ def _one_search(
     on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
 
     dynamics, noise = context.propagation_model(model)
-    result = _search_policy(context, search, warm, restarts, dynamics, noise, on_event)
+    pegasus = _pegasus_inputs(context, search, warm.horizon, model)
+    result = _search_policy(context, search, warm, restarts, dynamics, noise, on_event, pegasus)
     began = time.perf_counter()
     prediction = Prediction.of(context.predict(warm.horizon, result.policy, dynamics, noise))
     predict_seconds = time.perf_counter() - began
@@ -209,6 +218,8 @@ def _one_search(
         sparse=model.is_sparse,
         horizon=warm.horizon,
         next_horizon=_next_horizon(context, warm.horizon, float(prediction.cost_mean[-1])),
+        stage=warm.stage,
+        next_stage=_next_stage(context, warm.stage, float(prediction.cost_mean[-1])),
         objective=result.objective,
         initial_objective=result.initial_objective,
         predicted_V=float(prediction.cost_mean.sum()),
@@ -274,9 +285,11 @@ def _search_policy(
     dynamics,
     noise: np.ndarray,
     on_event: Event,
+    pegasus: dict[str, Any],
 ) -> SearchResult:
     """Algorithm 2, lines 6-8: minimise V (3.25) over the policy parameters from the warm start
-    and ``restarts`` fresh initial policies, under the fitted dynamics."""
+    and ``restarts`` fresh initial policies, under the fitted dynamics; ``pegasus``: the
+    scenarios and noise variance of :func:`_pegasus_inputs` (empty: moment matching)."""
     task = context.task
 
     def progress(iteration: int, value: float) -> None:
@@ -299,7 +312,38 @@ def _search_policy(
         fallback_policy=context.initial_policy(),
         measurement_var=noise,
         on_iteration=progress,
+        **pegasus,
     )
+
+
+def _pegasus_inputs(context: LearningContext, search: int, horizon: int, model) -> dict[str, Any]:
+    """What the PEGASUS objective of search ``search`` needs (Algorithm 4), when the task's
+    ``propagation.method`` is ``pegasus``: its scenarios over ``horizon`` steps, drawn from p(s_0)
+    (the single Gaussian: ``optimizer.start_split`` is moment matching's) with the run's
+    scenario stream of this search, the same for every iteration and restart of the search; and
+    the GP's noise variance of its targets. Empty for moment matching."""
+    propagation = context.task.propagation
+    if propagation.method != "pegasus":
+        return {}
+    scenarios = draw_scenarios(
+        stream_rng(context.seed, Stream.PEGASUS_SCENARIOS, search),
+        context.initial_mean,
+        context.initial_cov,
+        propagation.scenarios,
+        horizon,
+        context.setup.state_dim,
+    )
+    return {"scenarios": scenarios, "noise_variance": target_noise_variance(model)}
+
+
+def _next_stage(context: LearningContext, stage: int, final_cost: float) -> int:
+    """The report's continuation (section 3.7.1): once a search predicts success (the test of
+    :func:`_next_horizon`, the report's task_learned heuristic, footnote 30), the next search
+    starts from the next, broader start distribution, warm-started by this search's policy."""
+    last = len(context.task.initial_state.stages()) - 1
+    if final_cost < context.task.horizon.grow_below and stage < last:
+        return stage + 1
+    return stage
 
 
 def _next_horizon(context: LearningContext, horizon: int, final_cost: float) -> int:

@@ -1,9 +1,10 @@
 """Policy search (Algorithm 2, line 6): minimise the objective (3.25) over the policy parameters.
 
 The objective and its gradient come from one jit-compiled ``jax.value_and_grad`` over the whole
-horizon (:mod:`pilco_cli.propagate`); the optimiser is SciPy's L-BFGS-B on the flattened
-parameters. Restarts run in two Python threads: one jit call keeps about one core busy, so two
-independent searches nearly double the throughput on two cores.
+horizon (:mod:`pilco_cli.propagate`), or with the task's ``propagation.method: pegasus`` from
+PEGASUS's sampled trajectories (:mod:`pilco_cli.pegasus`); the optimiser is SciPy's L-BFGS-B on
+the flattened parameters. Restarts run in two Python threads: one jit call keeps about one core
+busy, so two independent searches nearly double the throughput on two cores.
 
 Recovery from numerical trouble, recorded in :class:`SearchResult`:
 
@@ -31,6 +32,7 @@ from jax.flatten_util import ravel_pytree
 from pilco_cli._jax import jnp
 from pilco_cli.gp.moments import PredictiveGP
 from pilco_cli.optimize import NON_FINITE_PENALTY, all_finite, non_finite_step
+from pilco_cli.pegasus import Scenarios, pegasus_value_and_grad
 from pilco_cli.policies import PolicyConfig
 from pilco_cli.propagate import PropagationSetup, objective_value_and_grad
 
@@ -82,15 +84,18 @@ class _Objective:
             setup, horizon, exploration, policy, config, dynamics, mean, cov, noise
         )
 
+    def _results(self, policy) -> list:
+        """(V, dV/dpolicy) of each start component."""
+        if len(self.components) == 1:
+            return [self._component(policy, *self.components[0])]
+        futures = [self.pool.submit(self._component, policy, *c) for c in self.components]
+        return [future.result() for future in futures]
+
     def __call__(self, flat: np.ndarray) -> tuple[float, np.ndarray]:
         if self.stop.is_set():
             raise _Stopped
         policy = self.unravel(jnp.asarray(flat))
-        if len(self.components) == 1:
-            results = [self._component(policy, *self.components[0])]
-        else:
-            futures = [self.pool.submit(self._component, policy, *c) for c in self.components]
-            results = [future.result() for future in futures]
+        results = self._results(policy)
         self.evaluations += 1
         value = float(np.mean([float(v) for v, _ in results]))
         grad_flat = np.mean(
@@ -99,6 +104,26 @@ class _Objective:
         if not all_finite(value, grad_flat):
             return non_finite_step(grad_flat)
         return value, grad_flat
+
+
+class _PegasusObjective(_Objective):
+    """The same view of the PEGASUS objective (:mod:`pilco_cli.pegasus`, Algorithm 4): one
+    value and gradient over the fixed scenarios, which replace p(s_0) and its components."""
+
+    def __init__(self, setup, config, dynamics, noise_variance, scenarios, noise, template, stop):
+        flat, self.unravel = ravel_pytree(template)
+        self.stop = stop
+        self.size = flat.shape[0]
+        self.args = (setup, config, dynamics, noise_variance, scenarios, noise)
+        self.evaluations = 0
+
+    def _results(self, policy) -> list:
+        setup, config, dynamics, noise_variance, scenarios, noise = self.args
+        return [
+            pegasus_value_and_grad(
+                setup, policy, config, dynamics, noise_variance, scenarios, noise
+            )
+        ]
 
 
 def _single_search(objective: _Objective, start: np.ndarray, max_iterations: int, on_iteration):
@@ -156,6 +181,8 @@ def search_policy(
     fallback_policy: Any = None,
     measurement_var: np.ndarray | None = None,
     on_iteration: Callable[[int, float], None] | None = None,
+    scenarios: Scenarios | None = None,
+    noise_variance: np.ndarray | None = None,
 ) -> SearchResult:
     """Minimise V (3.25) from ``start_policy`` and from each of ``restart_policies`` (fresh
     initialisations of the same structure); the lowest objective wins.
@@ -167,7 +194,26 @@ def search_policy(
     model), the search starts from ``fallback_policy`` (a fresh initialisation) instead, recorded
     as ``recovered = "fresh start"``. ``on_iteration(iteration, objective)`` reports the first
     search's progress. ``measurement_var``: the policy acts on measured states (propagate).
+
+    With ``scenarios`` (:func:`pilco_cli.pegasus.draw_scenarios`, for ``horizon`` steps) the
+    objective is PEGASUS's sample average of (3.2) over them instead (Algorithm 4; no exploration
+    term, p(s_0) unused); ``noise_variance`` (D,) is then the GP's noise variance of its targets.
     """
+    if scenarios is not None:
+        return _search_pegasus(
+            setup,
+            horizon,
+            start_policy,
+            config,
+            dynamics,
+            scenarios,
+            noise_variance,
+            max_iterations=max_iterations,
+            restart_policies=restart_policies,
+            fallback_policy=fallback_policy,
+            measurement_var=measurement_var,
+            on_iteration=on_iteration,
+        )
     began = time.perf_counter()
     m0 = jnp.asarray(initial_mean, dtype=jnp.float64)
     S0 = jnp.asarray(initial_cov, dtype=jnp.float64)
@@ -206,6 +252,49 @@ def search_policy(
     finally:
         if component_pool is not None:
             component_pool.shutdown(wait=True, cancel_futures=True)
+
+
+def _search_pegasus(
+    setup: PropagationSetup,
+    horizon: int,
+    start_policy: Any,
+    config: PolicyConfig,
+    dynamics: PredictiveGP,
+    scenarios: Scenarios,
+    noise_variance: np.ndarray | None,
+    *,
+    max_iterations: int,
+    restart_policies: tuple,
+    fallback_policy: Any,
+    measurement_var: np.ndarray | None,
+    on_iteration: Callable[[int, float], None] | None,
+) -> SearchResult:
+    """:func:`search_policy` with the PEGASUS objective over fixed ``scenarios``."""
+    began = time.perf_counter()
+    if scenarios.horizon != horizon:
+        raise ValueError(f"the scenarios have {scenarios.horizon} steps, the horizon {horizon}")
+    if noise_variance is None:
+        raise ValueError("PEGASUS needs the GP's noise variance of its targets")
+    noise = None if measurement_var is None else jnp.asarray(measurement_var, dtype=jnp.float64)
+    fixed = Scenarios(*(jnp.asarray(draws, dtype=jnp.float64) for draws in scenarios))
+    target_noise = jnp.asarray(noise_variance, dtype=jnp.float64)
+    stop = threading.Event()
+
+    def new_objective(template: Any) -> _Objective:
+        return _PegasusObjective(
+            setup, config, dynamics, target_noise, fixed, noise, template, stop
+        )
+
+    return _search(
+        new_objective,
+        stop,
+        start_policy,
+        restart_policies,
+        fallback_policy,
+        max_iterations,
+        on_iteration,
+        began,
+    )
 
 
 def _search(

@@ -2,16 +2,17 @@
 
 A task file names the table it reproduces (``reproduces: "3.2"``); ``pilco report`` of a sweep
 then shows the table's row beside the statistics over seeds. The values are the report's
-(Tables 3.2, 3.3, 3.6, 3.7 and 3.9-3.12): interaction time (the experience the final policy was learned
-from), "learned after" (interaction time and trials), success and failure rates over 1,000 test
-rollouts and the expected long-term cost V(x0), where the table gives them (None where not).
+(Tables 3.2-3.4, 3.6, 3.7 and 3.9-3.12): interaction time (the experience the final policy was
+learned from), "learned after" (interaction time and trials), success and failure rates over
+1,000 test rollouts and the expected long-term cost V(x0), where the table gives them (None
+where not).
 """
 
 from __future__ import annotations
 
 from typing import Any, Literal
 
-ReportTable = Literal["3.2", "3.3", "3.6", "3.7", "3.9", "3.10", "3.11", "3.12"]
+ReportTable = Literal["3.2", "3.3", "3.4", "3.6", "3.7", "3.9", "3.10", "3.11", "3.12"]
 
 REPORT_TABLES: dict[str, dict[str, Any]] = {
     "3.2": {
@@ -31,6 +32,15 @@ REPORT_TABLES: dict[str, dict[str, Any]] = {
         "success_rate": 0.918,
         "failure_rate": 0.076,
         "V": 10.5,
+    },
+    "3.4": {
+        "title": "cart-pole, position-independent controller (wide start)",
+        "interaction_time_s": 53.7,
+        "learned_after_s": 17.2,
+        "learned_after_trials": 5,
+        "success_rate": 0.955,
+        "failure_rate": 0.044,
+        "V": 15.8,
     },
     "3.6": {
         "title": "cart-pole hardware",

@@ -102,6 +102,25 @@ class CovarianceSpec(SpecModel):
         return {key: value for key, value in handler(self).items() if value is not None}
 
 
+class StartStage(SpecModel):
+    """One narrower start distribution of a continuation (section 3.7.1, position-independent
+    controller): learning starts from it and moves on once success is predicted."""
+
+    name: Text = spec_field(
+        description="Name of the stage (`pilco evaluate --start NAME` tests from it).",
+        pattern=r"^[A-Za-z0-9_.-]{1,40}$",
+    )
+    mean: tuple[Number, ...] | None = spec_field(
+        None,
+        description="Mean of the stage's start state; default: initial_state.mean.",
+        unit="state units (m, m/s, rad, rad/s)",
+    )
+    covariance: CovarianceSpec = spec_field(
+        description="Covariance of the stage's start state, symmetric positive definite.",
+        unit="state unit^2",
+    )
+
+
 class InitialStateSpec(SpecModel):
     """Gaussian distribution p(x_0) = N(mean, covariance) of the start state (Algorithm 2)."""
 
@@ -113,10 +132,32 @@ class InitialStateSpec(SpecModel):
         description="Covariance Sigma_0 of the start state, symmetric positive definite.",
         unit="state unit^2",
     )
+    continuation: tuple[StartStage, ...] = spec_field(
+        (),
+        description="Narrower start distributions to learn from first, in order (the report's "
+        "continuation, section 3.7.1). Learning starts from the first; after a search that "
+        "predicts success (expected cost at the horizon below horizon.grow_below, the test "
+        "that also grows the horizon), the next search starts from the next stage, warm-started "
+        "by the policy found, and after the last from mean and covariance above, the task's "
+        "p(x_0), which the test rollouts use. The random rollouts start from the first stage, "
+        "each trial from its search's. Default: none, p(x_0) throughout.",
+        max_length=8,
+    )
 
     def covariance_matrix(self) -> np.ndarray:
         """Sigma_0 as a float64 (D, D) array."""
         return self.covariance.matrix()
+
+    def stages(self) -> tuple[tuple[str, np.ndarray, np.ndarray], ...]:
+        """The start distributions learning goes through, in order: (name, mean, covariance)
+        of each continuation stage, then ("task", mu_0, Sigma_0)."""
+        mean = np.asarray(self.mean, dtype=float)
+        stages = [
+            (stage.name, mean if stage.mean is None else np.asarray(stage.mean, dtype=float),
+             stage.covariance.matrix())
+            for stage in self.continuation
+        ]  # fmt: skip
+        return (*stages, ("task", mean, self.covariance_matrix()))
 
 
 class _CostFields(SpecModel):

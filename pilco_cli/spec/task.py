@@ -35,6 +35,7 @@ from pilco_cli.spec.limits import (
     MAX_TRAINING_POINTS,
     most_test_rollouts,
 )
+from pilco_cli.spec.propagation import PropagationSpec
 from pilco_cli.spec.report_tables import ReportTable
 from pilco_cli.spec.sections import (
     ControlSpec,
@@ -117,6 +118,9 @@ class Task(SpecModel):
     )
     model: ModelSpec = spec_field(description="GP dynamics model settings.")
     optimizer: OptimizerSpec = spec_field(OptimizerSpec(), description="Optimiser budgets.")
+    propagation: PropagationSpec = spec_field(
+        PropagationSpec(), description="Policy evaluation of the policy search (section 3.7.1)."
+    )
     evaluation: EvaluationSpec = spec_field(description="Evaluation settings (Algorithm 3).")
     reproduces: ReportTable | None = spec_field(
         None,
@@ -174,6 +178,19 @@ class Task(SpecModel):
                 "initial_state.covariance",
                 f"has {self.initial_state.covariance.dim} rows, {state}",
             )
+        names = [stage.name for stage in self.initial_state.continuation]
+        for index, stage in enumerate(self.initial_state.continuation):
+            where = f"initial_state.continuation.{index}"
+            if stage.mean is not None and len(stage.mean) != layout.state_dim:
+                raise FieldError(f"{where}.mean", f"has {len(stage.mean)} entries, {state}")
+            if stage.covariance.dim != layout.state_dim:
+                raise FieldError(f"{where}.covariance", f"has {stage.covariance.dim} rows, {state}")
+            if stage.name == "task" or names.count(stage.name) > 1:
+                raise FieldError(
+                    f"{where}.name",
+                    f"'{stage.name}' is {'reserved' if stage.name == 'task' else 'used twice'}",
+                    "give each stage a name of its own ('task' names p(x_0) itself)",
+                )
         if self.system.kind == "gymnasium" and self.dt != self.system.facts.dt:
             raise FieldError(
                 "dt",
