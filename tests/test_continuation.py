@@ -144,3 +144,29 @@ def test_a_bad_stage_is_one_line(tmp_path: Path, continuation, message: str) -> 
     with pytest.raises(PilcoUserError) as caught:
         load_task(path)
     assert message in str(caught.value) and "\n" not in str(caught.value)
+
+
+def test_report_predicts_from_a_chosen_start_beside_the_system(staged, tmp_path: Path) -> None:
+    """Figure 3.20: the prediction starts at the given state with the narrowest stage's
+    covariance, the system's rollouts start there too, and a bad start is one line."""
+    from pilco_cli.context import run_context
+    from pilco_cli.prediction_figure import prediction_from
+
+    _, run_path = staged
+    assert main(["evaluate", str(run_path), "--rollouts", "5"]) == 0
+    out = tmp_path / "report"
+    assert main(["report", str(run_path), "--out", str(out), "--predict-from", "1.5,0,0,0"]) == 0
+    assert (out / "prediction_from_start.png").stat().st_size > 0
+    assert "Prediction from x0 = [1.5,0,0,0]" in (out / "summary.md").read_text()
+    with RunDirectory.open(run_path) as run:
+        context = run_context(run)
+        result = prediction_from(context, run, 2, np.array([1.5, 0.0, 0.0, 0.0]), 0)
+    assert result["mean"][0] == pytest.approx([1.5, 0.0, 0.0, 0.0])
+    np.testing.assert_allclose(result["std"][0], 1e-3, rtol=1e-9)  # the stage 'far': 1e-6
+    assert np.all(np.abs(result["true"][:, 0, 0] - 1.5) < 0.01)
+    assert np.all((0 <= result["inside"]) & (result["inside"] <= 1))
+    for bad in ("1,2", "a,b,c,d", "1,2,3,nan"):
+        assert (
+            main(["report", str(run_path), "--out", str(tmp_path / bad), "--predict-from", bad])
+            == 2
+        )
