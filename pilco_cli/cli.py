@@ -326,7 +326,9 @@ def evaluate(
         if start is None:
             run.write_evaluation(result, curve)
     if as_json:
-        shown = {**json_summary(result.summary), "start": result.summary["start"]}
+        shown = json_summary(result.summary)
+        if start is not None:
+            shown["start"] = start
         typer.echo(json.dumps(shown if curve is None else {**shown, "curve": json_curve(curve)}))
         return
     console = Console()

@@ -102,7 +102,7 @@ def test_evaluation_tests_from_the_task_or_a_named_stage(staged, capsys) -> None
     assert far["start"] == "far"
     assert main(["evaluate", str(run_path), "--rollouts", "5", "--json"]) == 0
     task_start = json.loads(capsys.readouterr().out)
-    assert task_start["start"] == "task"
+    assert "start" not in task_start  # the keys of an ordinary evaluation
     with RunDirectory.open(run_path) as run:
         evaluation = run.evaluation()
     assert np.all(np.abs(evaluation.states[:, 0, 0]) < 0.01)  # the stored one: p(x0)
