@@ -38,12 +38,23 @@ from pilco_cli.store import RunDirectory
 from pilco_cli.systems import get_system, step, system_of
 
 ROOT = Path(__file__).resolve().parents[1]
+
+
+def _system_kind(path: Path) -> str:
+    """The system kind of a task file, read with the files it extends (no validation)."""
+    data = yaml.safe_load(path.read_text())
+    while "system" not in data:
+        path = path.parent / data["extends"]
+        data = yaml.safe_load(path.read_text())
+    return data["system"]["kind"]
+
+
 # The shipped tasks the tool draws: its own systems, also behind a socket (a Gymnasium
 # environment has no drawing).
 TASKS = [
     path
     for path in sorted((ROOT / "tasks").glob("*.yaml"))
-    if yaml.safe_load(path.read_text())["system"]["kind"] in (*SYSTEM_KINDS, "socket")
+    if _system_kind(path) in (*SYSTEM_KINDS, "socket")
 ]
 TASK_OF_KIND = {kind: ROOT / "tasks" / f"{kind}.yaml" for kind in SYSTEM_KINDS}
 
