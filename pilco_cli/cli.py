@@ -372,7 +372,7 @@ def report(
     interquartile range, minimum and maximum over seeds, the learning curves over seeds
     (learning_curves.png), summary.md and summary.json, in SWEEP_DIR/report/ or --out.
     """
-    from pilco_cli.report import prepare_report_directory
+    from pilco_cli.report import REPORT_DIRECTORY_FIX, prepare_report_directory
     from pilco_cli.sweep.manifest import is_sweep
 
     target = out if out is not None else run_dir / "report"
@@ -393,22 +393,27 @@ def report(
 
         run = _open_run(run_dir)
         with run:
-            prediction = None
-            if predict_from is not None:  # a bad start is refused before anything is written
-                from pilco_cli.prediction_figure import write_prediction_from
+            if predict_from is not None:  # a bad start is refused before anything is drawn
+                from pilco_cli.prediction_figure import checked_start, write_prediction_from
 
-                prepare_report_directory(target)
-                prediction = write_prediction_from(run, predict_from, target)
+                context, start = checked_start(run, predict_from)
             written = write_report(run, target)
             if animate:
                 from pilco_cli.animate import write_animation
 
                 written.append(write_animation(run, target / "animation.gif"))
-            if prediction is not None:
-                path, text = prediction
+            if predict_from is not None:
+                try:
+                    path, text = write_prediction_from(run, context, start, predict_from, target)
+                    summary = target / "summary.md"
+                    summary.write_text(summary.read_text() + "\n" + text)
+                except OSError as error:
+                    raise PilcoUserError(
+                        f"cannot write the prediction figure: {error.strerror or error}",
+                        where=str(error.filename or target),
+                        fix=REPORT_DIRECTORY_FIX,
+                    ) from error
                 written.append(path)
-                summary = target / "summary.md"
-                summary.write_text(summary.read_text() + "\n" + text)
     for path in written:
         typer.echo(str(path))
 

@@ -3,8 +3,8 @@
 ``pilco report RUN --predict-from X0`` passes N(X0, Sigma) to the model of a policy search with
 its policy, as the report's Figure 3.20 does for the position-independent controller from
 x0 = [-4, 0, 0, 0]: the model predicts the states over the evaluation duration "without any
-evidence from measurements", by moment matching (section 3.4). Sigma is the narrowest start
-covariance of the task: its first continuation stage's, or Sigma_0 when it has none. Rollouts
+evidence from measurements", by moment matching (section 3.4). Sigma is the covariance learning
+started from: the task's first continuation stage's, or Sigma_0 when it has none. Rollouts
 of the same policy on the system from x0 ~ N(X0, Sigma) are drawn over the predicted mean and its
 95 % bounds (mean +- 1.96 standard deviations), one panel per learned state entry, and the share
 of their states inside the bounds is reported: a model that is "fairly accurate and not
@@ -121,18 +121,33 @@ def plot_prediction_from(result: dict[str, Any], names: tuple[str, ...], path: P
     plt.close(fig)
 
 
-def write_prediction_from(run: RunDirectory, start_text: str, out: Path) -> tuple[Path, str]:
-    """``prediction_from_start.png`` in ``out`` for the last search of ``run`` from the start
-    ``start_text``; returns the path and a markdown paragraph for the summary."""
+def checked_start(run: RunDirectory, start_text: str) -> tuple[LearningContext, np.ndarray]:
+    """The run's context and the start state ``start_text`` of ``--predict-from``, or a
+    PilcoUserError: a system that draws its own starts, a run without a search, a bad start."""
     from pilco_cli.context import run_context
 
     context = run_context(run)
+    if not context.task.starts_can_be_set:
+        raise PilcoUserError(
+            "the environment draws its own start states (system.start: environment), so the "
+            "system's rollouts cannot start from X0",
+            where="--predict-from",
+            fix="leave --predict-from out for this run",
+        )
     if not run.search_indices():
         raise PilcoUserError(
             "the run has no policy search to predict with", where=str(run.path), fix="train it"
         )
     layout = context.system.layout
-    start = parse_start(start_text, layout.state_dim, layout.state_names)
+    return context, parse_start(start_text, layout.state_dim, layout.state_names)
+
+
+def write_prediction_from(
+    run: RunDirectory, context: LearningContext, start: np.ndarray, start_text: str, out: Path
+) -> tuple[Path, str]:
+    """``prediction_from_start.png`` in ``out`` for the last search of ``run`` from ``start``
+    (:func:`checked_start`); returns the path and a markdown paragraph for the summary."""
+    layout = context.system.layout
     search = run.search_indices()[-1]
     result = prediction_from(context, run, search, start, context.seed)
     names = tuple(layout.state_names[i] for i in context.learned_indices)
@@ -141,8 +156,8 @@ def write_prediction_from(run: RunDirectory, start_text: str, out: Path) -> tupl
     shares = ", ".join(f"{n} {100 * s:.0f} %" for n, s in zip(names, result["inside"], strict=True))
     text = (
         f"## Prediction from x0 = [{start_text}]\n\n"
-        f"The model and policy of search {search}, from N(x0, Sigma) with Sigma the task's "
-        f"narrowest start covariance (diagonal {np.diag(result['covariance']).tolist()}), beside "
+        f"The model and policy of search {search}, from N(x0, Sigma) with Sigma the covariance "
+        f"learning started from (diagonal {np.diag(result['covariance']).tolist()}), beside "
         f"{TRUE_ROLLOUTS} rollouts on the system from the same distribution (Figure 3.20). "
         f"States inside the predicted 95 % bounds: {shares}.\n\n"
         "![prediction from start](prediction_from_start.png)\n"

@@ -301,6 +301,11 @@ class TrainLog(_TrainProgress):
                 f"search {data['search']}: horizon {data['horizon']} -> {data['next_horizon']} "
                 "steps (its trial and the next search)"
             )
+        if kind == "search_done" and data.get("next_stage", 0) != data.get("stage", 0):
+            self._line(
+                f"search {data['search']}: success predicted; the next search starts from the "
+                f"next start distribution (stage {data['stage']} -> {data['next_stage']})"
+            )
 
     def _line(self, text: str) -> None:
         stamp = datetime.now(UTC).strftime("%Y-%m-%dT%H:%M:%SZ")

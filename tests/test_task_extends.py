@@ -33,7 +33,12 @@ def test_an_overlay_is_the_base_with_its_changes(tmp_path: Path) -> None:
     )
     expected = updated_task(
         load_task(CARTPOLE),
-        {"name": "wide", "cost.width": 0.5, "initial_state.mean": [0.0, 0.0, 0.0, 0.1]},
+        {
+            "name": "wide",
+            "cost.width": 0.5,
+            "initial_state.mean": [0.0, 0.0, 0.0, 0.1],
+            "reproduces": None,  # not inherited: a variant is another experiment
+        },
     )
     assert load_task(overlay_file) == expected
 
@@ -133,3 +138,33 @@ def test_overlay_keeps_what_it_does_not_change_and_takes_what_it_does(base, chan
                 overlay(base[key], changes[key]) if key in base else changes[key]
             )
     assert overlay(changes, {}) == ({} if not isinstance(changes, dict) else changes)
+
+
+def test_a_socket_base_keeps_the_directory_of_the_plugin_it_describes(tmp_path: Path) -> None:
+    write(
+        tmp_path / "base" / "rig.yaml",
+        PLUGIN_TASK.read_text()
+        .replace(
+            "system:\n  kind: python\n",
+            "system:\n  kind: socket\n  address: 127.0.0.1:50007\n  describes:\n    kind: python\n",
+        )
+        .replace("  entry:", "    entry:")
+        .replace("  path: .", f"    path: {PLUGIN_TASK.parent}")
+        .replace("  params:", "    params:"),
+    )
+    task = load_task(write(tmp_path / "other" / "variant.yaml", "extends: ../base/rig.yaml\n"))
+    assert Path(task.system.describes.path) == PLUGIN_TASK.parent
+
+
+def test_a_variant_reproduces_a_table_only_where_it_says_so(tmp_path: Path) -> None:
+    assert load_task(CARTPOLE).reproduces == "3.2"
+    variant = load_task(write(tmp_path / "v.yaml", f"extends: {CARTPOLE}\nseed: 1\n"))
+    assert variant.reproduces is None
+    again = write(tmp_path / "w.yaml", f"extends: {CARTPOLE}\nreproduces: '3.2'\n")
+    assert load_task(again).reproduces == "3.2"
+
+
+def test_an_unresolvable_base_path_is_one_line(tmp_path: Path) -> None:
+    write(tmp_path / "t.yaml", 'extends: "a\\0b.yaml"\n')
+    with pytest.raises(PilcoUserError, match="extends"):
+        load_task(tmp_path / "t.yaml")

@@ -14,8 +14,8 @@ from pydantic import Field, Strict
 from pilco_cli.spec._base import SpecModel, spec_field
 
 MAX_SCENARIOS = 10_000
-"""Each scenario is one sampled trajectory per objective evaluation: 10,000 of them cost about a
-thousand moment-matched predictions' worth of GP evaluations (docs/pegasus.md)."""
+"""Each scenario is one sampled trajectory per objective evaluation; S = 100 costs about as much
+as 1.4 moment-matched evaluations of the cart-pole (docs/pegasus.md), so 10,000 about 140."""
 
 ScenarioCount = Annotated[int, Strict(), Field(ge=1, le=MAX_SCENARIOS)]
 
@@ -28,7 +28,7 @@ class PropagationSpec(SpecModel):
         description="How the policy search evaluates V (3.2): `moment_matching`, the Gaussian "
         "long-term prediction of sections 3.4.3-3.4.4; `pegasus`, the report's Algorithm 4 (Ng "
         "and Jordan 2000): the mean cost of `scenarios` sampled trajectories, each from a start "
-        "state drawn from p(x_0) and with random numbers fixed for the whole search "
+        "state drawn from the search's p(x_0) and with random numbers fixed for the whole search "
         "(docs/pegasus.md). The stored prediction of each search is the moment-matched one "
         "either way.",
     )

@@ -181,9 +181,12 @@ def anchored_system(data: Mapping[str, Any], context: Mapping[str, Any] | None) 
     anchors it to the task file's directory, and a task that extends another keeps the base's
     (``spec/task_files.py``)."""
     kind = data.get("kind")
+    anchored = dict(data)
+    if isinstance(data.get("describes"), Mapping):  # a socket system's described plug-in
+        anchored["describes"] = anchored_system(data["describes"], context)
     if kind == "python" or (kind == "socket" and data.get("command")):
-        return {**data, "path": str(plugin_directory(data, context))}
-    return dict(data)
+        anchored["path"] = str(plugin_directory(data, context))
+    return anchored
 
 
 DescribedSystemSpec = Annotated[

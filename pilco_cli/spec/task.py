@@ -179,6 +179,13 @@ class Task(SpecModel):
                 f"has {self.initial_state.covariance.dim} rows, {state}",
             )
         names = [stage.name for stage in self.initial_state.continuation]
+        if names and not self.starts_can_be_set:
+            raise FieldError(
+                "initial_state.continuation",
+                "the environment draws its own start states (system.start: environment), so no "
+                "stage can set them",
+                "use system.start: task, or leave the continuation out",
+            )
         for index, stage in enumerate(self.initial_state.continuation):
             where = f"initial_state.continuation.{index}"
             if stage.mean is not None and len(stage.mean) != layout.state_dim:
@@ -216,6 +223,13 @@ class Task(SpecModel):
         self._check_state_names(layout)
         self._check_durations()
         return self
+
+    @property
+    def starts_can_be_set(self) -> bool:
+        """Whether rollouts can start from a chosen distribution (a continuation stage, a
+        start of ``pilco report --predict-from``): all systems but a Gymnasium environment that
+        keeps its own reset (``system.start: environment``)."""
+        return not (self.system.kind == "gymnasium" and self.system.start == "environment")
 
     def _check_state_names(self, layout: StateLayout) -> None:
         learned = self.model.learned_state

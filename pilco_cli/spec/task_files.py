@@ -5,7 +5,9 @@ extending file's directory) takes that file's task and changes what the extendin
 Mappings merge key by key, so ``cost: {width: 0.1}`` changes the width and keeps the rest of the
 base's cost; any other value (a number, a list, a string, null) replaces the base's. A mapping
 with a ``kind`` other than the base's (``policy: {kind: linear}`` over an RBF policy) replaces
-the base's mapping whole, since the keys of one kind mean nothing to another. A base may extend
+the base's mapping whole, since the keys of one kind mean nothing to another. ``reproduces`` is
+not inherited (:data:`NOT_INHERITED`). A key of a base's mapping cannot be removed, only given
+another value. A base may extend
 another file in turn, up to :data:`MAX_EXTENDS` files deep; a file that extends itself, directly
 or through others, is refused. The base's system path (a plug-in's module directory, a server's
 working directory) stays relative to the base's own directory.
@@ -34,6 +36,10 @@ from pilco_cli.spec.system_params import TASK_DIRECTORY, anchored_system
 
 MAX_EXTENDS = 8
 """The most task files in one chain of ``extends``, the extending file counted."""
+
+NOT_INHERITED = ("reproduces",)
+"""Keys a task does not take from the task it extends: a variant is another experiment, and
+reproduces a table of the report only where it says so."""
 
 EXTENDS = "extends"
 """The key of a task file that names the file it extends."""
@@ -170,7 +176,12 @@ def resolve_extends(
             "write the path of the task file to start from, relative to this file",
         )
     base_path = (directory or Path.cwd()) / reference
-    identity = base_path.resolve()
+    try:
+        identity = base_path.resolve()
+    except (ValueError, OSError, RuntimeError) as error:  # a NUL, a loop of symbolic links
+        raise PilcoUserError(
+            f"cannot resolve the path {reference!r}: {error}"[:160], where, "check the path"
+        ) from None
     if identity in chain:
         cycle = " -> ".join(str(p) for p in (*chain, identity))
         raise PilcoUserError(f"the task files extend each other in a cycle: {cycle}", where)
@@ -190,6 +201,7 @@ def resolve_extends(
     system = base.get("system")
     if isinstance(system, dict):
         base = {**base, "system": anchored_system(system, {TASK_DIRECTORY: base_path.parent})}
+    base = {key: value for key, value in base.items() if key not in NOT_INHERITED}
     changes = {key: value for key, value in data.items() if key != EXTENDS}
     return overlay(base, changes)
 
