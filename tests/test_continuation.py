@@ -170,3 +170,16 @@ def test_report_predicts_from_a_chosen_start_beside_the_system(staged, tmp_path:
             main(["report", str(run_path), "--out", str(tmp_path / bad), "--predict-from", bad])
             == 2
         )
+
+
+def test_no_continuation_where_the_environment_draws_its_own_starts(tmp_path: Path) -> None:
+    pytest.importorskip("gymnasium")
+    path = tmp_path / "env.yaml"
+    path.write_text(
+        f"extends: {ROOT / 'tasks' / 'gym-pendulum.yaml'}\n"
+        "system: {start: environment}\n"
+        "initial_state:\n"
+        "  continuation: [{name: a, covariance: {diagonal: [0.01, 0.01]}}]\n"
+    )
+    with pytest.raises(PilcoUserError, match="draws its own start states"):
+        load_task(path)
