@@ -7,18 +7,14 @@ random rollout of 10 steps, 2 policy searches with few iterations, 30 short test
 """
 
 import sys
-from pathlib import Path
 
 import yaml
 
-from pilco_cli.spec.task_files import read_task_text, resolve_extends, yaml_data
+from pilco_cli.spec.task_files import task_file_data
 
 source, out = sys.argv[1], sys.argv[2]
 sparse = len(sys.argv) > 3 and sys.argv[3] == "sparse"
-path = Path(source)  # a task that extends another is read with its bases
-data = resolve_extends(
-    yaml_data(read_task_text(path), source), source, path.absolute().parent, (path.resolve(),)
-)
+data = task_file_data(source)  # a task that extends another is read with its bases
 dt = float(data["dt"])
 data["name"] = data["name"] + "-cheap"
 data["horizon"] = {**data["horizon"], "initial": round(8 * dt, 6), "max": round(12 * dt, 6)}

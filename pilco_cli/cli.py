@@ -372,7 +372,7 @@ def report(
     interquartile range, minimum and maximum over seeds, the learning curves over seeds
     (learning_curves.png), summary.md and summary.json, in SWEEP_DIR/report/ or --out.
     """
-    from pilco_cli.report import REPORT_DIRECTORY_FIX, prepare_report_directory
+    from pilco_cli.report import prepare_report_directory, report_write_error
     from pilco_cli.sweep.manifest import is_sweep
 
     target = out if out is not None else run_dir / "report"
@@ -408,11 +408,7 @@ def report(
                     summary = target / "summary.md"
                     summary.write_text(summary.read_text() + "\n" + text)
                 except OSError as error:
-                    raise PilcoUserError(
-                        f"cannot write the prediction figure: {error.strerror or error}",
-                        where=str(error.filename or target),
-                        fix=REPORT_DIRECTORY_FIX,
-                    ) from error
+                    raise report_write_error("the prediction figure", error, target) from error
                 written.append(path)
     for path in written:
         typer.echo(str(path))

@@ -321,11 +321,16 @@ def write_report(run: RunDirectory, out: Path) -> list[Path]:
     try:
         return _write_report(run, out)
     except OSError as error:
-        raise PilcoUserError(
-            f"cannot write the report: {error.strerror or error}",
-            where=str(error.filename or out),
-            fix=REPORT_DIRECTORY_FIX,
-        ) from error
+        raise report_write_error("the report", error, out) from error
+
+
+def report_write_error(what: str, error: OSError, out: Path) -> PilcoUserError:
+    """The one-line error of a report file that could not be written into ``out``."""
+    return PilcoUserError(
+        f"cannot write {what}: {error.strerror or error}",
+        where=str(error.filename or out),
+        fix=REPORT_DIRECTORY_FIX,
+    )
 
 
 REPORT_DIRECTORY_FIX = "pass --out a new directory, or an existing one you may write to"

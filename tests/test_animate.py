@@ -34,6 +34,7 @@ from pilco_cli.context import build_context
 from pilco_cli.costs import CostModel
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.spec import load_task, parse_task
+from pilco_cli.spec.task_files import task_file_data
 from pilco_cli.store import RunDirectory
 from pilco_cli.systems import get_system, step, system_of
 
@@ -42,15 +43,9 @@ ROOT = Path(__file__).resolve().parents[1]
 
 def _system_kind(path: Path) -> str:
     """The system kind of a task file, read with the files it extends (no validation)."""
-    data = yaml.safe_load(path.read_text())
-    while "system" not in data:
-        path = path.parent / data["extends"]
-        data = yaml.safe_load(path.read_text())
-    return data["system"]["kind"]
+    return task_file_data(path)["system"]["kind"]
 
 
-# The shipped tasks the tool draws: its own systems, also behind a socket (a Gymnasium
-# environment has no drawing).
 TASKS = [
     path
     for path in sorted((ROOT / "tasks").glob("*.yaml"))

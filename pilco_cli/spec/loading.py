@@ -37,25 +37,20 @@ from pilco_cli.spec.limits import (
 )
 from pilco_cli.spec.system_params import TASK_DIRECTORY
 from pilco_cli.spec.task import Task
-from pilco_cli.spec.task_files import read_task_text, resolve_extends, yaml_data
+from pilco_cli.spec.task_files import resolve_extends, task_file_data, yaml_data
 
 
 def load_task(path: str | Path) -> Task:
     """Read, parse and validate the task file at ``path`` (``spec/task_files.py``: a regular
     file of UTF-8 text within the size limit, which may extend another task file)."""
-    text = read_task_text(path)
-    return _parse(text, str(path), Path(path).absolute().parent, (Path(path).resolve(),))
+    return task_from_data(task_file_data(path), str(path), Path(path).absolute().parent)
 
 
 def parse_task(text: str, source: str = "<text>", directory: Path | None = None) -> Task:
     """Parse YAML ``text`` (named ``source`` in errors) and validate it as a task; relative
     paths in it (a plug-in's ``system.path``, the file it ``extends``) are relative to
     ``directory``, by default the working directory."""
-    return _parse(text, source, directory, ())
-
-
-def _parse(text: str, source: str, directory: Path | None, chain: tuple[Path, ...]) -> Task:
-    data = resolve_extends(yaml_data(text, source), source, directory, chain)
+    data = resolve_extends(yaml_data(text, source), source, directory)
     return task_from_data(data, source, directory)
 
 

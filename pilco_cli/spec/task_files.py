@@ -141,6 +141,15 @@ def read_task_text(path: str | Path) -> str:
     return text.replace("\r\n", "\n").replace("\r", "\n")
 
 
+def task_file_data(path: str | Path) -> Any:
+    """The data of the task file at ``path`` laid over the files it extends, not yet validated
+    (what :func:`pilco_cli.spec.load_task` validates)."""
+    text = read_task_text(path)
+    source = str(path)
+    directory, identity = Path(path).absolute().parent, Path(path).resolve()
+    return resolve_extends(yaml_data(text, source), source, directory, (identity,))
+
+
 def yaml_data(text: str, source: str) -> Any:
     """The data of the YAML ``text`` (named ``source`` in errors); an empty file is an error."""
     check_size(len(text.encode("utf-8", "surrogatepass")), source)
