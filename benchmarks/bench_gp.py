@@ -9,13 +9,14 @@ per call (what one call costs in core time, which a loaded machine disturbs less
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
 import numpy as np
 
 from pilco_cli import gp
-from pilco_cli._jax import jax, jnp
+from pilco_cli._jax import device_description, jax, jnp
 
 
 def _timings(function, *args, repeats: int = 100) -> tuple[float, float]:
@@ -32,6 +33,7 @@ def _timings(function, *args, repeats: int = 100) -> tuple[float, float]:
 
 def main(num_points: int = 300, dim: int = 6, num_targets: int = 4) -> None:
     """Print timings of ``moment_match_core`` (forward, value-and-gradient) and of ``gp.fit``."""
+    print(f"JAX device: {device_description()}; load average {os.getloadavg()[0]:.2f}")
     rng = np.random.default_rng(0)
     inputs = rng.normal(size=(num_points, dim))
     mixing = rng.normal(size=(dim, num_targets))

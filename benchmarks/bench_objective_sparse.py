@@ -24,6 +24,7 @@ from pathlib import Path
 import numpy as np
 
 from pilco_cli import gp
+from pilco_cli._jax import device_description
 from pilco_cli.context import build_context
 from pilco_cli.interaction import interact
 from pilco_cli.learn.data import measurement_variance, training_set
@@ -135,7 +136,8 @@ def main() -> None:
     text = [
         "# Objective value-and-gradient speed with the sparse GP (cart-double setting)",
         "",
-        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores; load "
+        f"Machine: {platform.processor() or platform.machine()}, {os.cpu_count()} cores, JAX "
+        f"device {device_description()}; load "
         f"average at the end {load[0]:.2f} (1 min), {load[1]:.2f} (5 min). FITC sparse GP on "
         f"{rows[0][2]} inputs (8 augmented state entries + 1 action) with {rows[0][3]} targets, "
         f"RBF policy with {task.policy.basis_functions} basis functions, horizon {HORIZON} steps, "

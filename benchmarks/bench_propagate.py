@@ -121,13 +121,13 @@ def measure(basis_functions: int, horizon: int, sizes: list[int], repeats: int) 
 def main(argv: list[str] | None = None) -> None:
     args = parse_arguments(argv)
     cpus = pin(args.cpus)
-    import jax
+    from pilco_cli._jax import device_description
 
     rows = measure(args.basis_functions, args.horizon, args.n, args.repeats)
     machine = {
         "cpus": len(cpus),
         "load_average": os.getloadavg()[0],
-        "device": str(jax.devices()[0]),
+        "device": device_description(),
         "processor": platform.processor() or platform.machine(),
     }
     if args.json:

@@ -8,13 +8,14 @@ under smooth random forces. Check ``/proc/loadavg`` first: the figures are wall-
 
 from __future__ import annotations
 
+import os
 import sys
 import time
 
 import numpy as np
 
 from pilco_cli import gp
-from pilco_cli._jax import jax, jnp
+from pilco_cli._jax import device_description, jax, jnp
 from pilco_cli.gp.sparse_fit import fit_sparse
 from pilco_cli.learn.data import training_set
 from pilco_cli.systems import get_system, simulate
@@ -64,6 +65,7 @@ def summary(model) -> str:
 
 def main(num_points: int = 500, inducing_points: int = 250) -> None:
     """Print fit times, NLMLs, test errors and moment-matching timings, full vs sparse."""
+    print(f"JAX device: {device_description()}; load average {os.getloadavg()[0]:.2f}")
     inputs, targets = cartpole_transitions(-(-num_points // STEPS), seed=0)
     test_inputs, test_targets = cartpole_transitions(8, seed=1)
     first = slice(0, num_points)

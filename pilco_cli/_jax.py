@@ -78,4 +78,15 @@ _configure()
 
 import jax.numpy as jnp  # noqa: E402
 
-__all__ = ["compilation_cache_dir", "jax", "jnp", "prune_cache"]
+
+def device_description() -> str:
+    """The device JAX computes on by default, e.g. ``cpu`` or ``gpu (NVIDIA H100 80GB HBM3)``:
+    what a benchmark prints beside its figures (the ``[cuda]`` extra makes a GPU the default)."""
+    device = jax.devices()[0]
+    kind = getattr(device, "device_kind", "") or ""
+    if device.platform == "cpu" or not kind:
+        return device.platform
+    return f"{device.platform} ({kind})"
+
+
+__all__ = ["compilation_cache_dir", "device_description", "jax", "jnp", "prune_cache"]

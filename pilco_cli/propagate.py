@@ -17,6 +17,7 @@ report's step 2(b), as ``cov[v, out] = cov[v, in] cov[in, in]^{-1} cov[in, out]`
 
 from __future__ import annotations
 
+import functools
 import itertools
 from dataclasses import dataclass
 from typing import NamedTuple
@@ -25,7 +26,7 @@ import numpy as np
 
 from pilco_cli._jax import jax, jnp
 from pilco_cli.costs import CostModel
-from pilco_cli.gp.moments import PredictiveGP, moment_match_core
+from pilco_cli.gp.moments import PAIR_PRODUCTS, PredictiveGP, moment_match_core
 from pilco_cli.policies import PolicyConfig, prepare_policy, prepared_policy_moments
 from pilco_cli.trig import angle_matrix, augment_moments
 
@@ -108,6 +109,9 @@ class Prediction(NamedTuple):
     state_cov: jnp.ndarray  # (T+1, Ds, Ds)
     cost_mean: jnp.ndarray  # (T+1,)
     cost_var: jnp.ndarray  # (T+1,)
+
+
+_SAVED_IN_THE_SCAN = jax.checkpoint_policies.save_only_these_names(PAIR_PRODUCTS)
 
 
 def _chain(cov_all_in: jnp.ndarray, cov_in: jnp.ndarray, cov_in_out: jnp.ndarray) -> jnp.ndarray:
@@ -239,12 +243,15 @@ def predict_trajectory(
     """The long-term prediction p(s_0), ..., p(s_T) and the cost moments of each (3.2, 3.20-3.24).
 
     ``measurement_var``: the policy acts on measured states (see :func:`state_action_joint`).
-    The scan body is checkpointed: memory stays flat in the horizon at about the same speed.
+    The scan body is checkpointed but keeps the pair products of moment matching
+    (:data:`~pilco_cli.gp.moments.PAIR_PRODUCTS`, m x (D+1) per target pair and step): the
+    backward pass recomputes only the cheap parts of each step, not its m x m exponentials, and
+    memory stays at O(T E^2 m D) instead of O(T E^2 m^2).
     """
 
     prepared = prepare_policy(policy, policy_config)
 
-    @jax.checkpoint
+    @functools.partial(jax.checkpoint, policy=_SAVED_IN_THE_SCAN)
     def body(carry, _):
         mean, cov = carry
         v_mean, v_cov = state_action_joint(

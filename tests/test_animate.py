@@ -16,7 +16,6 @@ import numpy as np
 import pytest
 import yaml
 from PIL import Image, ImageChops
-from test_learn import _cheap_task
 from test_systems_unicycle import _frames, _points
 
 from pilco_cli._jax import jnp
@@ -232,20 +231,11 @@ def test_every_system_is_animated_with_an_aborted_rollout_held(kind: str, tmp_pa
 
 
 @pytest.fixture(scope="module")
-def evaluated(tmp_path_factory) -> tuple[Path, Path]:
-    """(an evaluated run on the cheap cart-pole, a copy of it before its evaluation): one search
-    of a linear policy over one step, the cheapest to compile (about 30 s of CPU in all)."""
+def evaluated(cheap_trained_run, tmp_path_factory) -> tuple[Path, Path]:
+    """(an evaluated run on the cheap cart-pole, a copy of it before its evaluation): copies of
+    the session's cheap run (conftest.py), whose evaluation rollouts last 1.2 s."""
     base = tmp_path_factory.mktemp("animate")
-    task = _cheap_task(
-        base / "task.yaml",
-        searches=1,
-        horizon={"initial": 0.1, "max": 0.1},
-        policy={"kind": "linear"},
-        random_rollouts={"count": 1, "duration": 0.3},
-        optimizer={"gp_iterations": 1, "policy_iterations": 1, "policy_restarts": 0},
-        model={},
-    )
-    assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
+    shutil.copytree(cheap_trained_run[1], base / "run")
     shutil.copytree(base / "run", base / "unevaluated")
     assert main(["evaluate", str(base / "run"), "--rollouts", "3"]) == 0
     return base / "run", base / "unevaluated"

@@ -1,7 +1,7 @@
 """Command-line arguments: every value of every option gives exit 0, or exit 2 with one line on
 stderr (what, where, how to fix), never a traceback.
 
-One tiny trained run serves the whole module (one search of a 3-step horizon on the cheap
+One cheap trained run serves the whole module (a copy of the session's: two searches on the cheap
 cart-pole, evaluated on 12-step rollouts).
 """
 
@@ -9,12 +9,12 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 from pathlib import Path
 
 import pytest
 from hypothesis import HealthCheck, event, given, settings
 from hypothesis import strategies as st
-from test_learn import _cheap_task
 
 from pilco_cli.cli import EXIT_BAD_INPUT, main
 from pilco_cli.errors import PilcoUserError
@@ -25,20 +25,14 @@ SEED_LIMIT = 2**63  # seeds are 0..2**63-1
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> tuple[Path, Path]:
-    """(task file, trained and evaluated run directory)."""
-    base = tmp_path_factory.mktemp("arguments")
-    task = _cheap_task(
-        base / "task.yaml",
-        searches=1,
-        horizon={"initial": 0.3, "max": 0.3},
-        policy={"kind": "rbf", "basis_functions": 4},
-        random_rollouts={"count": 1, "duration": 0.5},
-        optimizer={"gp_iterations": 10, "policy_iterations": 2, "policy_restarts": 0},
-    )
-    assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
-    assert main(["evaluate", str(base / "run"), "--rollouts", "5"]) == 0
-    return task, base / "run"
+def trained(cheap_trained_run, tmp_path_factory) -> tuple[Path, Path]:
+    """(task file, trained and evaluated run directory): a copy of the session's cheap run
+    (conftest.py), searches 0 and 1."""
+    task, source = cheap_trained_run
+    run = tmp_path_factory.mktemp("arguments") / "run"
+    shutil.copytree(source, run)
+    assert main(["evaluate", str(run), "--rollouts", "5"]) == 0
+    return task, run
 
 
 def run_cli(capsys, *args: str) -> tuple[int, str, str]:
@@ -65,8 +59,8 @@ def one_line_error(code: int, err: str) -> str:
             "--rollouts: 99999999999999999999 is outside 1..10,000",
         ),
         (["evaluate", "RUN", "--rollouts", "0"], "pass 1..10,000"),
-        (["evaluate", "RUN", "--search", "1"], "search 1 does not exist (searches 0..0)"),
-        (["evaluate", "RUN", "--search", "-1"], "; pass --search 0..0"),
+        (["evaluate", "RUN", "--search", "2"], "search 2 does not exist (searches 0..1)"),
+        (["evaluate", "RUN", "--search", "-1"], "; pass --search 0..1"),
         (["evaluate", "RUN", "--rollouts", "many"], "Invalid value for '--rollouts'"),
         (["simulate", "TASK", "--rollouts", str(10**30)], "--rollouts: 1" + "0" * 30),
         (["simulate", "TASK", "--rollouts", "1001"], "outside 1..1000"),
@@ -106,7 +100,7 @@ def test_evaluate_json_names_the_search_and_rounds(capsys, trained) -> None:
     code, out, err = run_cli(capsys, "evaluate", run, "--json", "--rollouts", "7", "--seed", "0")
     assert (code, err) == (0, "")
     result = json.loads(out)
-    assert list(result) == list(JSON_KEYS) and result["search"] == 0 and result["rollouts"] == 7
+    assert list(result) == list(JSON_KEYS) and result["search"] == 1 and result["rollouts"] == 7
     for key, value in result.items():
         if isinstance(value, float):
             assert value == float(f"{value:.{JSON_DIGITS}g}"), key

@@ -4,8 +4,8 @@ the same test rollouts and stores the curve with the last search's evaluation, i
 The curve's entries are checked against independent evaluations of single searches
 (``evaluate_run``, and a plain ``pilco evaluate`` of the last search, bit for bit); ``pilco check``
 reports the curve and finds damage in it; a resume drops an evaluation whose curve is damaged and
-keeps an intact one; ``pilco report`` draws it. One cheap trained run serves the module (the cheap
-cart-pole task of test_learn, whose compiled functions the other modules share).
+keeps an intact one; ``pilco report`` draws it. One cheap trained run serves the module (a copy of
+the session's run of the cheap cart-pole task of test_learn, conftest.py).
 """
 
 from __future__ import annotations
@@ -20,7 +20,6 @@ import h5py
 import numpy as np
 import pytest
 from test_integrity import flip, storage_of
-from test_learn import _cheap_task
 from test_record import make_run
 
 from pilco_cli.check import inspect
@@ -42,12 +41,11 @@ CURVE_FIGURES = {  # the curve's arrays and the summary keys they come from
 
 
 @pytest.fixture(scope="module")
-def evaluated(tmp_path_factory) -> tuple[Path, dict, str]:
-    """(run directory, the --json output, stderr) of ``evaluate --all-searches`` on a cheap run
-    of two searches."""
+def evaluated(cheap_trained_run, tmp_path_factory) -> tuple[Path, dict, str]:
+    """(run directory, the --json output, stderr) of ``evaluate --all-searches`` on a copy of the
+    session's cheap run of two searches (conftest.py)."""
     base = tmp_path_factory.mktemp("curve")
-    task = _cheap_task(base / "task.yaml")
-    assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
+    shutil.copytree(cheap_trained_run[1], base / "run")
     out, err = io.StringIO(), io.StringIO()
     arguments = ["--all-searches", "--rollouts", str(ROLLOUTS), "--seed", str(TEST_SEED), "--json"]
     with contextlib.redirect_stdout(out), contextlib.redirect_stderr(err):

@@ -20,7 +20,7 @@ from pathlib import Path
 import h5py
 import numpy as np
 import pytest
-from test_learn import _cheap_task, _learning_content
+from test_learn import _learning_content
 
 from pilco_cli.cli import main
 from pilco_cli.store import RunDirectory
@@ -31,10 +31,10 @@ IGNORED = ("checksum", "task_fingerprint", "layout_version")  # what layout 2 ad
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
+def trained(cheap_trained_run, tmp_path_factory) -> Path:
+    """The session's cheap run (conftest.py), copied and evaluated."""
     base = tmp_path_factory.mktemp("integrity")
-    task = _cheap_task(base / "task.yaml")
-    assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
+    shutil.copytree(cheap_trained_run[1], base / "run")
     assert main(["evaluate", str(base / "run"), "--rollouts", "5", "--json"]) == 0
     (base / "run" / "run.lock").unlink()
     return base / "run"

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import json
 import os
+import shutil
 import signal
 import subprocess
 import sys
@@ -66,11 +67,9 @@ def _learning_content(run_path: Path) -> dict:
 
 
 @pytest.fixture(scope="module")
-def trained(tmp_path_factory) -> Path:
-    base = tmp_path_factory.mktemp("learn")
-    task = _cheap_task(base / "task.yaml")
-    assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
-    return base / "run"
+def trained(cheap_trained_run, tmp_path_factory) -> Path:
+    """A copy of the session's cheap run (conftest.py): ``_cheap_task()`` trained."""
+    return Path(shutil.copytree(cheap_trained_run[1], tmp_path_factory.mktemp("learn") / "run"))
 
 
 @pytest.mark.slow
@@ -131,8 +130,6 @@ def test_resume_after_interruption_gives_identical_results(trained: Path, tmp_pa
 def test_a_sigterm_while_the_run_is_opened_stops_with_exit_130(
     trained: Path, tmp_path: Path, monkeypatch, capsys
 ) -> None:
-    import shutil
-
     import pilco_cli.cli as cli
 
     copy = tmp_path / "run"

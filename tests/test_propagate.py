@@ -26,12 +26,19 @@ from pilco_cli.policies import (
 from pilco_cli.propagate import (
     objective_value_and_grad,
     policy_objective,
-    predict_trajectory,
+    predict_trajectory_jit,
     state_action_joint,
     successor_state,
 )
 
 SAMPLES = 200_000
+
+# The stages compiled, as the training loop runs them (inside its jit-compiled objective). Called
+# eagerly, each of their few hundred operations would be compiled on its own for every new shape:
+# most of this module's time, for the same arithmetic.
+joint_jit = jax.jit(state_action_joint, static_argnums=(0, 2))
+successor_jit = jax.jit(successor_state, static_argnums=0)
+predict_core_jit = jax.jit(gp.predict_core)
 
 
 def _assert_moments(samples: np.ndarray, mean: np.ndarray, cov: np.ndarray) -> None:
@@ -60,8 +67,7 @@ def test_one_step_agrees_with_monte_carlo_of_each_stage(first_order_hold: bool) 
 
     # Stage 1-2: p(s) -> joint p(s, sin, cos, u). Sample s exactly, apply trig and the policy.
     v_mean, v_cov = (
-        np.asarray(a)
-        for a in state_action_joint(setup, prepare_policy(policy, config), config, mean, cov)
+        np.asarray(a) for a in joint_jit(setup, prepare_policy(policy, config), config, mean, cov)
     )
     s = rng.multivariate_normal(mean, cov, SAMPLES)
     angles = s[:, list(setup.angle_indices)]
@@ -90,9 +96,9 @@ def test_one_step_agrees_with_monte_carlo_of_each_stage(first_order_hold: bool) 
     _assert_moments(np.hstack([joint[:, : z.shape[1]], u]), v_mean, v_cov)
 
     # Stage 3-4: Gaussian v -> s' = G v + H Delta, Delta ~ GP at the GP inputs of v.
-    new_mean, new_cov = (np.asarray(a) for a in successor_state(setup, dynamics, v_mean, v_cov))
+    new_mean, new_cov = (np.asarray(a) for a in successor_jit(setup, dynamics, v_mean, v_cov))
     v = rng.multivariate_normal(v_mean, v_cov, SAMPLES)
-    latent_mean, latent_var = gp.predict_core(dynamics, jnp.asarray(v[:, list(setup.gp_inputs)]))
+    latent_mean, latent_var = predict_core_jit(dynamics, jnp.asarray(v[:, list(setup.gp_inputs)]))
     delta = np.asarray(latent_mean) + np.sqrt(np.asarray(latent_var)) * rng.standard_normal(
         latent_mean.shape
     )
@@ -115,17 +121,16 @@ def test_the_deterministic_model_and_its_added_variance_agree_with_monte_carlo()
     root = rng.normal(size=(4, 4)) * 0.25
     mean, cov = rng.normal(size=4) * 0.5, root @ root.T + 0.05 * np.eye(4)
     v_mean, v_cov = (
-        np.asarray(a)
-        for a in state_action_joint(base, prepare_policy(policy, config), config, mean, cov)
+        np.asarray(a) for a in joint_jit(base, prepare_policy(policy, config), config, mean, cov)
     )
     v = rng.multivariate_normal(v_mean, v_cov, samples)
-    latent_mean, _ = gp.predict_core(dynamics, jnp.asarray(v[:, list(base.gp_inputs)]))
+    latent_mean, _ = predict_core_jit(dynamics, jnp.asarray(v[:, list(base.gp_inputs)]))
     added = np.array([0.01, 0.02, 0.5, 0.03])
     for variance in (np.zeros(4), added):
         setup = dataclasses.replace(
             base, model_variance=False, added_variance=tuple(variance) if variance.any() else ()
         )
-        new_mean, new_cov = (np.asarray(a) for a in successor_state(setup, dynamics, v_mean, v_cov))
+        new_mean, new_cov = (np.asarray(a) for a in successor_jit(setup, dynamics, v_mean, v_cov))
         noise = np.sqrt(variance) * rng.standard_normal((samples, 4))
         _assert_moments(v[:, :4] + np.asarray(latent_mean) + noise, new_mean, new_cov)
     # From (nearly) a point, the deterministic model predicts (nearly) a point, or the added
@@ -135,11 +140,11 @@ def test_the_deterministic_model_and_its_added_variance_agree_with_monte_carlo()
         (np.zeros(4), dataclasses.replace(base, model_variance=False)),
         (added, dataclasses.replace(base, model_variance=False, added_variance=tuple(added))),
     ):
-        prediction = predict_trajectory(setup, 1, policy, config, dynamics, mean, point)
+        prediction = predict_trajectory_jit(setup, 1, policy, config, dynamics, mean, point)
         np.testing.assert_allclose(
             np.asarray(prediction.state_cov[1]), np.diag(variance), atol=1e-9
         )
-    with_model = predict_trajectory(base, 1, policy, config, dynamics, mean, point)
+    with_model = predict_trajectory_jit(base, 1, policy, config, dynamics, mean, point)
     assert np.all(np.diag(np.asarray(with_model.state_cov[1])) > 1e-4)
 
 
@@ -158,7 +163,9 @@ def test_objective_gradient_matches_central_differences(
     m0 = np.concatenate([[0.0, 0.0, 0.0, 0.3], np.zeros(setup.propagated_dim - 4)])
     S0 = np.zeros((setup.propagated_dim,) * 2)
     S0[:4, :4] = 0.02 * np.eye(4)  # the previous action starts known (u_{-1} = 0)
-    horizon, exploration = 4, -0.2
+    # The horizon and exploration of test_policy_search and test_start_split: one compilation of
+    # objective_value_and_grad serves the three modules (zero-order hold).
+    horizon, exploration = 5, -0.2
     value, grad = objective_value_and_grad(
         setup, horizon, exploration, policy, config, dynamics, m0, S0
     )
@@ -189,8 +196,8 @@ def test_padding_the_training_set_is_exact() -> None:
         inv_gram=jnp.pad(inputs_model.inv_gram, ((0, 0), (0, 17), (0, 17))),
     )
     m0, S0 = np.zeros(4), 0.01 * np.eye(4)
-    a = predict_trajectory(setup, 6, policy, config, inputs_model, m0, S0)
-    b = predict_trajectory(setup, 6, policy, config, padded, m0, S0)
+    a = predict_trajectory_jit(setup, 6, policy, config, inputs_model, m0, S0)
+    b = predict_trajectory_jit(setup, 6, policy, config, padded, m0, S0)
     np.testing.assert_allclose(np.asarray(a.cost_mean), np.asarray(b.cost_mean), rtol=1e-11)
     np.testing.assert_allclose(
         np.asarray(a.state_cov), np.asarray(b.state_cov), rtol=1e-9, atol=1e-14
@@ -202,7 +209,7 @@ def test_prediction_starts_at_the_initial_distribution_and_costs_are_valid() -> 
     dynamics = random_dynamics(setup, 30)
     policy, config = random_rbf_policy(setup)
     m0, S0 = np.zeros(4), 0.01 * np.eye(4)
-    prediction = predict_trajectory(setup, 5, policy, config, dynamics, m0, S0)
+    prediction = predict_trajectory_jit(setup, 5, policy, config, dynamics, m0, S0)
     assert prediction.state_mean.shape == (6, 4)
     assert prediction.state_cov.shape == (6, 4, 4)
     np.testing.assert_allclose(np.asarray(prediction.state_mean[0]), m0)
@@ -224,15 +231,13 @@ def test_policy_on_measured_states() -> None:
     rng = np.random.default_rng(11)
     mean = np.array([0.1, -0.2, 0.3, 2.5])
     cov = np.diag([0.02, 0.05, 0.1, 0.03])
-    exact = state_action_joint(setup, prepared, config, mean, cov)
-    zero_noise = state_action_joint(setup, prepared, config, mean, cov, jnp.zeros(4))
+    exact = joint_jit(setup, prepared, config, mean, cov)
+    zero_noise = joint_jit(setup, prepared, config, mean, cov, jnp.zeros(4))
     for a, b in zip(exact, zero_noise, strict=True):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-9, atol=1e-12)
 
     noise = np.array([0.05, 0.05, 0.1, 0.05]) ** 2
-    v_mean, v_cov = (
-        np.asarray(a) for a in state_action_joint(setup, prepared, config, mean, cov, noise)
-    )
+    v_mean, v_cov = (np.asarray(a) for a in joint_jit(setup, prepared, config, mean, cov, noise))
     s = rng.multivariate_normal(mean, cov, SAMPLES)
     measured = s + np.sqrt(noise) * rng.standard_normal(s.shape)
     features = np.hstack([measured[:, :3], np.sin(measured[:, 3:]), np.cos(measured[:, 3:])])
@@ -244,3 +249,27 @@ def test_policy_on_measured_states() -> None:
     np.testing.assert_allclose(v_cov[:4, u_index], sample_cross, rtol=0.03, atol=0.01 * u.std())
     # The noise decorrelates action and state: |cov[s, u]| shrinks against the noise-free joint.
     assert np.linalg.norm(v_cov[:4, u_index]) < np.linalg.norm(np.asarray(exact[1])[:4, -1])
+
+
+def test_value_and_gradient_build_each_m_by_m_matrix_once_and_store_none_per_step() -> None:
+    """The compiled objective computes the exponentials of the m x m matrices Q (eq. 2.25) once
+    per step, in the forward pass: one batch for the diagonal target pairs, one for the others.
+    The reverse pass reuses the pair products (an m x (D+1) array per pair and step) instead of
+    rebuilding Q, and no m x m array is stacked over the horizon."""
+    import re
+
+    setup = cartpole_setup()
+    dynamics = random_dynamics(setup, 25, seed=3)
+    policy, config = random_rbf_policy(setup, seed=4)
+    m, horizon = dynamics.inputs.shape[0], 5
+    m0, S0 = np.zeros(4), 0.01 * np.eye(4)
+    compiled = objective_value_and_grad.lower(
+        setup, horizon, -0.2, policy, config, dynamics, m0, S0
+    ).compile()
+    text = compiled.as_text()
+    square = rf"f64\[(\d+,)*{m},{m}\]"
+    exponentials = [
+        line for line in text.splitlines() if " exponential(" in line and re.search(square, line)
+    ]
+    assert len(exponentials) == 2, exponentials
+    assert not re.search(rf"f64\[{horizon},(\d+,)*{m},{m}\]", text)

@@ -220,10 +220,13 @@ def padded_predictive(
     if size < n:
         raise ValueError(f"pad_to={size} is smaller than the {n} points")
     pad = size - n
+    # Symmetric to the last bit: the moment matching's reverse rule for a diagonal target pair
+    # relies on it (pilco_cli.gp.moments); the inverses come out symmetric only to rounding.
+    symmetric = 0.5 * (inv_gram + np.swapaxes(inv_gram, -1, -2))
     return PredictiveGP(
         inputs=jnp.asarray(np.pad(points, ((0, pad), (0, 0)))),
         beta=jnp.asarray(np.pad(beta, ((0, 0), (0, pad)))),
-        inv_gram=jnp.asarray(np.pad(inv_gram, ((0, 0), (0, pad), (0, pad)))),
+        inv_gram=jnp.asarray(np.pad(symmetric, ((0, 0), (0, pad), (0, pad)))),
         log_lengthscales=jnp.asarray(hyperparameters.log_lengthscales, dtype=jnp.float64),
         log_signal_std=jnp.asarray(hyperparameters.log_signal_std, dtype=jnp.float64),
     )

@@ -7,22 +7,27 @@ with n right-hand sides, which is pathologically slow on XLA CPU), the E (E+1) /
 of the symmetric covariance are computed once each, and padded rows (zero weights) are exact
 no-ops. The variances are *latent* (no observation noise).
 
-The weighted sums over the m x m matrices Q of eq. (2.25) have a custom reverse-mode rule: it
-obtains the gradients of the row and column terms and of the bilinear factors from one matrix
-product per side, which makes value-and-gradient about a third faster on XLA CPU than plain
-autodiff. Differentiate with reverse mode (``jax.grad``, ``jax.vjp``); forward mode
-(``jax.jvp``, ``jax.jacfwd``) is not available through a custom VJP.
+The weighted sums over the m x m matrices Q of eq. (2.25) have a custom reverse-mode rule. The
+products their gradients need do not depend on the cotangent, so the forward pass computes them
+from the one Q it builds (two products of Q with m x (D+1) matrices; one for a diagonal pair,
+whose Q is symmetric) and keeps only those m x (D+1) results: no m x m residual, and Q is never
+rebuilt. The products are tagged :data:`PAIR_PRODUCTS`, so a checkpointed caller (the
+propagation's scan) can save them and recompute only the cheap rest of a step. Differentiate
+with reverse mode (``jax.grad``, ``jax.vjp``); forward mode (``jax.jvp``, ``jax.jacfwd``) is
+not available through a custom VJP.
 """
 
 from __future__ import annotations
 
-import functools
-
 import numpy as np
+from jax.ad_checkpoint import checkpoint_name
 
 from pilco_cli._jax import jax, jnp
 from pilco_cli.gp.dynamics import DynamicsModel
 from pilco_cli.gp.model import PredictiveGP
+
+PAIR_PRODUCTS = "moments.pair_products"
+"""Name of the products of the pair sums' forward pass: what a checkpointed caller should save."""
 
 
 def _spd_inverse_and_logdet(matrix: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarray]:
@@ -34,49 +39,92 @@ def _spd_inverse_and_logdet(matrix: jnp.ndarray) -> tuple[jnp.ndarray, jnp.ndarr
     return inverse, 2.0 * jnp.sum(jnp.log(jnp.diag(factor)))
 
 
-def _weighted_q_forward(row, column, left, right, row_weights, column_weights, *subtracted):
-    """The weighted sum and the residuals of its reverse rule (one m x m matrix, W * Q)."""
-    q_matrix = jnp.exp(row[:, None] + column[None, :] + left @ right.T)
-    weights = row_weights[:, None] * column_weights[None, :]
-    if subtracted:
-        weights = weights - subtracted[0]
-    weighted = weights * q_matrix
-    return jnp.sum(weighted), (row, column, left, right, row_weights, column_weights, weighted)
+def _q_matrix(row, column, left, right):
+    """``Q_ij = exp(row_i + column_j + left_i . right_j)`` (m x m)."""
+    return jnp.exp(row[:, None] + column[None, :] + left @ right.T)
 
 
-def _weighted_q_backward(subtracted: bool, residuals, cotangent):
-    """Reverse rule of the weighted sums; XLA drops the gradients nobody uses (and Q with them)."""
-    row, column, left, right, row_weights, column_weights, weighted = residuals
-    ones = jnp.ones((left.shape[0], 1), dtype=left.dtype)
-    # One product per side gives the gradients of the row (column) terms and of the factors.
-    by_rows = cotangent * (weighted @ jnp.concatenate([right, ones], axis=1))
-    by_columns = cotangent * (weighted.T @ jnp.concatenate([left, ones], axis=1))
-    q_matrix = jnp.exp(row[:, None] + column[None, :] + left @ right.T)
-    grads = (
-        by_rows[:, -1],
-        by_columns[:, -1],
-        by_rows[:, :-1],
-        by_columns[:, :-1],
-        cotangent * (q_matrix @ column_weights),
-        cotangent * (q_matrix.T @ row_weights),
+def _q_sum_forward(row, column, left, right, row_weights, column_weights):
+    """``u^T Q v`` and every product its gradient needs, from one Q (no m x m residuals).
+
+    The gradients of ``sum_ij u_i v_j Q_ij`` with respect to the row (column) terms, the factors
+    and the weights are ``u * (Q v)``, ``u * (Q (v * right))``, ``Q v`` (and their transposes),
+    and none depends on the cotangent: two products of Q with m x (D+1) matrices give them all,
+    so the backward pass only scales them and never rebuilds Q.
+    """
+    q_matrix = _q_matrix(row, column, left, right)
+    by_rows = q_matrix @ jnp.concatenate(
+        [column_weights[:, None] * right, column_weights[:, None]], 1
     )
-    return (*grads, -cotangent * q_matrix) if subtracted else grads
+    by_columns = q_matrix.T @ jnp.concatenate(
+        [row_weights[:, None] * left, row_weights[:, None]], 1
+    )
+    by_rows, by_columns = checkpoint_name((by_rows, by_columns), PAIR_PRODUCTS)
+    value = jnp.dot(row_weights, by_rows[:, -1])
+    return value, (row_weights, column_weights, by_rows, by_columns)
+
+
+def _q_sum_backward(residuals, cotangent):
+    row_weights, column_weights, by_rows, by_columns = residuals
+    q_v, q_t_u = cotangent * by_rows[:, -1], cotangent * by_columns[:, -1]
+    return (
+        row_weights * q_v,
+        column_weights * q_t_u,
+        (cotangent * row_weights)[:, None] * by_rows[:, :-1],
+        (cotangent * column_weights)[:, None] * by_columns[:, :-1],
+        q_v,
+        q_t_u,
+    )
 
 
 @jax.custom_vjp
 def _weighted_q_sum(row, column, left, right, row_weights, column_weights):
     """``sum_ij u_i v_j Q_ij`` with ``Q_ij = exp(row_i + column_j + left_i . right_j)``."""
-    return _weighted_q_forward(row, column, left, right, row_weights, column_weights)[0]
+    return row_weights @ _q_matrix(row, column, left, right) @ column_weights
+
+
+def _q_sum_minus_forward(row, column, left, right, row_weights, column_weights, subtracted):
+    """``sum_ij W_ij Q_ij`` with ``W = u v^T - subtracted`` and the products of its gradient.
+
+    Only for a diagonal target pair (a = a), where Q is symmetric (``left_i . right_j`` is, and
+    ``row - column`` is a constant), u = v, and ``subtracted`` (the inverse Gram matrix) is
+    symmetric: then ``W * Q`` is symmetric, and one product with ``[right, left, 1]`` gives the
+    row and column sums of the gradient at once. The gradient with respect to ``subtracted`` is
+    ``-Q``: the backward pass rebuilds Q only if it is used.
+    """
+    q_matrix = _q_matrix(row, column, left, right)
+    weighted = (row_weights[:, None] * column_weights[None, :] - subtracted) * q_matrix
+    ones = jnp.ones((left.shape[0], 1), dtype=left.dtype)
+    products = weighted @ jnp.concatenate([right, left, ones], axis=1)
+    products, q_v = checkpoint_name((products, q_matrix @ column_weights), PAIR_PRODUCTS)
+    return jnp.sum(products[:, -1]), (row, column, left, right, products, q_v)
+
+
+def _q_sum_minus_backward(residuals, cotangent):
+    row, column, left, right, products, q_v = residuals
+    dim = left.shape[1]
+    sums = cotangent * products[:, -1]
+    return (
+        sums,
+        sums,
+        cotangent * products[:, :dim],
+        cotangent * products[:, dim : 2 * dim],
+        cotangent * q_v,
+        cotangent * q_v,
+        -cotangent * _q_matrix(row, column, left, right),
+    )
 
 
 @jax.custom_vjp
 def _weighted_q_sum_minus(row, column, left, right, row_weights, column_weights, subtracted):
-    """``sum_ij (u_i v_j - subtracted_ij) Q_ij``, Q as for :func:`_weighted_q_sum`."""
-    return _weighted_q_forward(row, column, left, right, row_weights, column_weights, subtracted)[0]
+    """``sum_ij (u_i v_j - subtracted_ij) Q_ij``, Q as for :func:`_weighted_q_sum`, for a
+    diagonal target pair (see :func:`_q_sum_minus_forward`)."""
+    weights = row_weights[:, None] * column_weights[None, :] - subtracted
+    return jnp.sum(weights * _q_matrix(row, column, left, right))
 
 
-_weighted_q_sum.defvjp(_weighted_q_forward, functools.partial(_weighted_q_backward, False))
-_weighted_q_sum_minus.defvjp(_weighted_q_forward, functools.partial(_weighted_q_backward, True))
+_weighted_q_sum.defvjp(_q_sum_forward, _q_sum_backward)
+_weighted_q_sum_minus.defvjp(_q_sum_minus_forward, _q_sum_minus_backward)
 
 
 def _pair_log_factors(
@@ -125,6 +173,8 @@ def moment_match_core(
     eq. 2.28ff), not ``Sigma^{-1} cov``. With ``model_variance=False`` the diagonal term
     ``alpha_a^2 - tr((K + sn^2 I)^{-1} Q)`` of eq. (2.26) is omitted: the "deterministic GP" of
     the RBF policy, eqs. (3.11)-(3.12), for which ``inv_gram`` is not used (it may be None).
+    ``inv_gram`` must be exactly symmetric (as :func:`~pilco_cli.gp.model.padded_predictive`
+    makes it): the reverse rule of the diagonal pairs relies on it.
     """
     num_targets, dim = pred.log_lengthscales.shape
     offsets = pred.inputs - mu  # (m, D)
