@@ -19,11 +19,14 @@ Definitions used for the table rows (Tables 3.2-3.12):
 - learned after (the report's notion, Fig. 3.16: "the error bars at the end of the trajectories
   are negligible and do not increase when the prediction horizon increases"): the first policy
   search j such that every search k >= j predicts, at the end of its horizon, a cost mean below
-  the task's ``grow_below`` and a 2-sigma error bar of at most ``NEGLIGIBLE_ERROR_BAR``. It is
+  the task's ``grow_below`` and a 2-sigma error bar of at most
+  :data:`pilco_cli.learn.stopping.NEGLIGIBLE_ERROR_BAR`. It is
   reported as the interaction time of the data that search was trained on and the number of
   trials in it (random ones included, as footnote 29 counts them);
 - first trial from which every trial succeeds: the first learning rollout from which all later
-  learning rollouts end within the success distance, given as its rollout index.
+  learning rollouts end within the success distance, given as its rollout index;
+- stopped after: the search after whose trial the task's stopping rule ended the run
+  (:mod:`pilco_cli.learn.stopping`), or None.
 
 Searches and rollouts are numbered as their groups in ``run.h5``: from 0 (``searches/000`` is
 search 0, the first policy search). ``--json`` prints :data:`JSON_KEYS`, floats rounded to
@@ -50,7 +53,13 @@ import numpy as np
 
 from pilco_cli.context import LearningContext, Stream, run_context, stream_rng
 from pilco_cli.errors import PilcoUserError
-from pilco_cli.interaction import incurred_distance_and_cost, interact, policy_controller
+from pilco_cli.interaction import (
+    incurred_distance_and_cost,
+    interact,
+    policy_controller,
+    success_and_failure,
+)
+from pilco_cli.learn.stopping import learned_search, stopping_search
 from pilco_cli.record import CURVE_ARRAYS, EvaluationRecord, LearningCurve
 from pilco_cli.spec.limits import (
     LIMITS_DOC,
@@ -60,7 +69,6 @@ from pilco_cli.spec.limits import (
 )
 from pilco_cli.store import RunDirectory
 
-NEGLIGIBLE_ERROR_BAR = 0.05
 JSON_DIGITS = 6
 JSON_KEYS = (
     "search",
@@ -138,26 +146,13 @@ def json_curve(curve: LearningCurve) -> dict[str, Any]:
     return {**lists, "rollouts": curve.rollouts, "test_seed": curve.test_seed}
 
 
-def learned_search(context: LearningContext, summaries: list) -> int | None:
-    """The first policy search from which every search predicts success with negligible error
-    bars at the end of its horizon ("learned after", module docstring), or None."""
-    for j in range(len(summaries)):
-        good = all(
-            float(s.final_cost_mean) < context.task.horizon.grow_below
-            and 2.0 * float(s.final_cost_std) <= NEGLIGIBLE_ERROR_BAR
-            for s in summaries[j:]
-        )
-        if good:
-            return j
-    return None
-
-
 def learning_statistics(context: LearningContext, run: RunDirectory, search: int) -> dict[str, Any]:
     """Interaction time, 'learned after' and the first always-successful trial (module doc) for
     the policy of search ``search``."""
     rollouts = run.rollouts()
     experience = run.experience()
-    learned = learned_search(context, run.search_summaries())
+    summaries = run.search_summaries()
+    learned = learned_search(context.task, summaries)
     learned_after_s = learned_after_trials = None
     if learned is not None:
         learned_after_trials = experience.trials_before(learned)
@@ -181,34 +176,9 @@ def learning_statistics(context: LearningContext, run: RunDirectory, search: int
         "learned_after_trials": learned_after_trials,
         "learned_after_search": learned,
         "all_trials_successful_from": first_successful,
+        "stopped_after_search": stopping_search(context, summaries, rollouts),
         "trials": len(rollouts),
     }
-
-
-def success_and_failure(
-    aborted: np.ndarray,
-    final_distance: np.ndarray,
-    success_distance: float | None,
-    failure_distance: float | None,
-    aborts: bool,
-) -> tuple[np.ndarray | None, np.ndarray]:
-    """Per test rollout: success and failure (module docstring).
-
-    With a success distance, success is "not aborted and d(x_T) <= success distance"; without
-    one, a task whose rollouts can be aborted counts the rollouts that were not as successes
-    (Table 3.12: the unicycle "stabilised for 30 s" against "fall-over"), and any other task has
-    no success rate (None). Failure is "aborted or d(x_T) > failure distance".
-    """
-    aborted = np.asarray(aborted, dtype=bool)
-    final_distance = np.asarray(final_distance, dtype=float)
-    if success_distance:
-        success = (~aborted) & (final_distance <= success_distance)
-    elif aborts:
-        success = ~aborted
-    else:
-        success = None
-    failure = aborted | (final_distance > failure_distance) if failure_distance else aborted
-    return success, failure
 
 
 def evaluate_run(

@@ -123,3 +123,29 @@ def incurred_distance_and_cost(
     distance[valid] = distance_all[valid]
     cost[valid] = cost_all[valid]
     return distance, cost
+
+
+def success_and_failure(
+    aborted: np.ndarray,
+    final_distance: np.ndarray,
+    success_distance: float | None,
+    failure_distance: float | None,
+    aborts: bool,
+) -> tuple[np.ndarray | None, np.ndarray]:
+    """Per rollout: success and failure by its end (the definition of :mod:`pilco_cli.evaluate`).
+
+    With a success distance, success is "not aborted and d(x_T) <= success distance"; without
+    one, a task whose rollouts can be aborted counts the rollouts that were not as successes
+    (Table 3.12: the unicycle "stabilised for 30 s" against "fall-over"), and any other task has
+    no success rate (None). Failure is "aborted or d(x_T) > failure distance".
+    """
+    aborted = np.asarray(aborted, dtype=bool)
+    final_distance = np.asarray(final_distance, dtype=float)
+    if success_distance:
+        success = (~aborted) & (final_distance <= success_distance)
+    elif aborts:
+        success = ~aborted
+    else:
+        success = None
+    failure = aborted | (final_distance > failure_distance) if failure_distance else aborted
+    return success, failure

@@ -183,6 +183,7 @@ class _TrainProgress:
         self.rows: list[dict[str, Any]] = []
         self.current: dict[str, Any] = {}
         self.interaction = 0.0
+        self.stopped = False
         self.started = time.perf_counter()
 
     def preload(self, run: RunDirectory) -> None:
@@ -212,6 +213,8 @@ class _TrainProgress:
         """Update the rows from one event."""
         if kind in ("random_rollout", "policy_rollout"):
             self.interaction = data["interaction_s"]
+        if kind == "stopped":
+            self.stopped = True
         if kind == "search_start":
             self.current = {"search": data["search"], "n": data["n"], "horizon": data["horizon"]}
         elif kind == "gp_fit":
@@ -233,8 +236,9 @@ class _TrainProgress:
 
     def header(self) -> str:
         elapsed = time.perf_counter() - self.started
+        learned = " (stopped: learned)" if self.stopped else ""
         return (
-            f"{self.task_name}: {len(self.rows)}/{self.total} policy searches, "
+            f"{self.task_name}: {len(self.rows)}/{self.total} policy searches{learned}, "
             f"interaction {self.interaction:.1f} s, wall time {elapsed:.0f} s"
         )
 
@@ -338,6 +342,12 @@ def event_line(kind: str, data: dict[str, Any]) -> str | None:
             f"{data['iterations']} iterations, predicted V {data['predicted_V']:.3f}, "
             f"A_T {data['final_cost_mean']:.3f} ± {data['final_cost_std']:.3f}; "
             "applying the policy"
+        )
+    if kind == "stopped":
+        return (
+            f"learned: the last {data['successful_trials']} searches, up to search "
+            f"{data['search']}, predicted success at the maximum horizon and their trials "
+            f"succeeded; the run stops (interaction {data['interaction_s']:.1f} s)"
         )
     if kind == "policy_rollout":
         aborted = " (aborted)" if data["aborted"] else ""

@@ -297,6 +297,7 @@ def summary_rows(summary: dict[str, Any]) -> list[tuple[str, str]]:
             "every later trial succeeds from rollout",
             _index(summary.get("all_trials_successful_from")),
         ),
+        ("run stopped by its rule after search", _index(summary.get("stopped_after_search"))),
         ("failure rate", _format(summary["failure_rate"], percent=True)),
         ("success rate", _format(summary["success_rate"], percent=True)),
         ("V(x0) predicted", _format(summary["V_predicted"])),

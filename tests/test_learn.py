@@ -279,7 +279,7 @@ def test_above_the_threshold_the_dynamics_model_is_sparse(tmp_path: Path, capsys
 
 
 def test_success_and_failure_of_test_rollouts() -> None:
-    from pilco_cli.evaluate import success_and_failure
+    from pilco_cli.interaction import success_and_failure
 
     aborted = np.array([False, False, False, True])
     final = np.array([0.01, 0.08, 0.9, 0.01])

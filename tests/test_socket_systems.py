@@ -245,7 +245,8 @@ def test_realtime_paces_each_interval() -> None:
 
 def cheap_socket_task(tmp_path: Path, address: str) -> Path:
     """Balancing the hardware cart-pole from upright through the server: learnable in a few
-    trials with a linear policy."""
+    trials with a linear policy from three random rollouts (with the task's seeds 0-5, five of
+    six runs balance every test rollout; from one random rollout, none of four did)."""
 
     def change(d: dict) -> None:
         d["system"]["address"] = address
@@ -254,7 +255,7 @@ def cheap_socket_task(tmp_path: Path, address: str) -> Path:
             "covariance": {"diagonal": [1e-4, 1e-4, 1e-4, 1e-4]},
         }
         d["horizon"] = {"initial": 1.5, "max": 1.5}
-        d["random_rollouts"] = {"count": 1, "duration": 1.5}
+        d["random_rollouts"] = {"count": 3, "duration": 1.5}
         d["policy"] = {"kind": "linear"}
         d["policy_searches"] = 3
         d["optimizer"] = {"policy_iterations": 30, "gp_iterations": 50}
@@ -285,7 +286,7 @@ def test_learns_through_the_socket_and_resumes_after_a_dropped_connection(
     assert main(["evaluate", str(run_dir)]) == 0
     capsys.readouterr()
     run = RunDirectory.open(run_dir)
-    assert len(run.rollouts()) == 4  # 1 random + 3 trials
+    assert len(run.rollouts()) == 6  # 3 random + 3 trials
     evaluation = run.evaluation()
     assert evaluation.states.shape == (30, 16, 4)
     context_task = load_task(task)

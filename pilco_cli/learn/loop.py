@@ -4,7 +4,8 @@ Each step is written to the run directory as soon as it completes, so a run can 
 its last completed step (``resume``) with the same results as an uninterrupted run:
 
 1. ``/rollouts/000 .. J-1``: the random rollouts (uniform actions in [-u_max, u_max]).
-2. For search j = 0 .. PS-1: ``/searches/j`` (the model, the policy, the prediction, the
+2. For search j = 0 .. PS-1 (fewer where the task's stopping rule ends the run):
+   ``/searches/j`` (the model, the policy, the prediction, the
    optimiser's trace, timings, the horizon), then ``/rollouts/J+j``: the policy applied to the
    system for the (possibly grown) horizon.
 
@@ -31,6 +32,7 @@ from pilco_cli.interaction import (
 )
 from pilco_cli.learn.data import training_set
 from pilco_cli.learn.policy_search import SearchResult, search_policy
+from pilco_cli.learn.stopping import stopping_search
 from pilco_cli.pegasus import draw_scenarios, target_noise_variance
 from pilco_cli.record import (
     OptimizerTrace,
@@ -109,7 +111,10 @@ def collect_random_rollouts(
 def train(
     context: LearningContext, run: RunDirectory, *, on_event: Event = _quiet
 ) -> list[SearchSummary]:
-    """Run (or resume) Algorithm 2 in ``run``; returns the summary of every policy search."""
+    """Run (or resume) Algorithm 2 in ``run``; returns the summary of every policy search.
+
+    The run ends after ``policy_searches`` searches, or earlier where the task's stopping rule
+    says the task is learned (:mod:`pilco_cli.learn.stopping`; event ``stopped``)."""
     task = context.task
     collect_random_rollouts(context, run, on_event=on_event)
 
@@ -125,6 +130,17 @@ def train(
             _apply_policy(trial_context, run, warm.policy, len(done) - 1, warm.horizon, on_event)
 
     for search in range(len(done), task.policy_searches):
+        stopped = stopping_search(context, summaries, run.rollouts())
+        if stopped is not None:
+            on_event(
+                "stopped",
+                {
+                    "search": stopped,
+                    "successful_trials": task.stopping.successful_trials,
+                    "interaction_s": run.experience().total,
+                },
+            )
+            break
         restarts = restarts_for_next_search(summaries, task)
         stage_context = context.at_stage(warm.stage)
         record, model = _one_search(stage_context, run, search, warm, restarts, on_event)

@@ -21,6 +21,7 @@ from pilco_cli.spec.sections import (
     RbfPolicy,
     SaturatingCost,
     SparseSpec,
+    StoppingSpec,
 )
 from pilco_cli.spec.system_params import (
     CartdoubleSystem,
@@ -48,6 +49,7 @@ __all__ = [
     "RbfPolicy",
     "SaturatingCost",
     "SparseSpec",
+    "StoppingSpec",
     "Task",
     "UnicycleSystem",
     "dump_task",

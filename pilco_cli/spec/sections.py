@@ -376,6 +376,22 @@ class OptimizerSpec(SpecModel):
     )
 
 
+class StoppingSpec(SpecModel):
+    """When a run ends before its last policy search: once the task is learned, judged from what
+    a real system gives (the model's predictions and the trials), never from test rollouts."""
+
+    successful_trials: TrialCount | None = spec_field(
+        None,
+        description="End the run after the trial of a policy search once this many searches in "
+        "a row each ran at the maximum horizon (from the last start distribution), predicted "
+        "success there (expected cost at the horizon below horizon.grow_below, 2-sigma error "
+        "bar at most 0.05) and had a trial on the system that succeeded by its last measured "
+        "state (not aborted; within evaluation.success_distance where the task has one); "
+        "policy_searches is then the upper bound. Needs evaluation.success_distance or an "
+        "evaluation.abort. null: every policy search runs.",
+    )
+
+
 class EvaluationSpec(SpecModel):
     """Test of a learned policy: independent rollouts from p(x_0) (Algorithm 3)."""
 

@@ -47,6 +47,7 @@ from pilco_cli.spec.sections import (
     OptimizerSpec,
     PolicySpec,
     RandomRolloutsSpec,
+    StoppingSpec,
 )
 from pilco_cli.spec.units import duration_to_steps
 
@@ -114,12 +115,16 @@ class Task(SpecModel):
         description="Initial random experience (Algorithm 2 line 3)."
     )
     policy_searches: TrialCount = spec_field(
-        description="Number PS of policy searches, each followed by one rollout (Algorithm 2)."
+        description="Number PS of policy searches, each followed by one rollout (Algorithm 2); "
+        "with a stopping rule, the most the run makes."
     )
     model: ModelSpec = spec_field(description="GP dynamics model settings.")
     optimizer: OptimizerSpec = spec_field(OptimizerSpec(), description="Optimiser budgets.")
     propagation: PropagationSpec = spec_field(
         PropagationSpec(), description="Policy evaluation of the policy search (section 3.7.1)."
+    )
+    stopping: StoppingSpec = spec_field(
+        StoppingSpec(), description="Stopping rule: end the run once the task is learned."
     )
     evaluation: EvaluationSpec = spec_field(description="Evaluation settings (Algorithm 3).")
     reproduces: ReportTable | None = spec_field(
@@ -220,6 +225,16 @@ class Task(SpecModel):
                     f"{action.limit:g} {action.unit}",
                     f"use at most {action.limit:g}",
                 )
+        evaluation = self.evaluation
+        if self.stopping.successful_trials is not None and not (
+            evaluation.success_distance or evaluation.abort
+        ):
+            raise FieldError(
+                "stopping.successful_trials",
+                "needs a notion of a successful trial, and the task has neither "
+                "evaluation.success_distance nor evaluation.abort",
+                "set evaluation.success_distance, or stopping.successful_trials: null",
+            )
         self._check_state_names(layout)
         self._check_durations()
         return self

@@ -1,0 +1,93 @@
+"""When is a task learned? The report's "learned after" test, and the stopping rule of a run.
+
+Both judge only what a real system would give: the model's predictions and the trials' measured
+states, never test rollouts.
+
+- A search *predicts success* when its prediction at the end of its horizon has an expected cost
+  below the task's ``horizon.grow_below`` and a 2-sigma error bar of at most
+  :data:`NEGLIGIBLE_ERROR_BAR` (Fig. 3.16: "the error bars at the end of the trajectories are
+  negligible").
+- "Learned after" (:func:`learned_search`): the first search from which every search predicts
+  success (the report's notion; reported by ``pilco evaluate``).
+- The stopping rule (:func:`stopping_search`, the task's ``stopping.successful_trials`` = k): a
+  run ends after the trial of search j when each of the searches j-k+1 .. j ran at the maximum
+  horizon from the last start distribution, predicted success there, and had a successful trial
+  on the system. A trial succeeds when it was not aborted and, with an
+  ``evaluation.success_distance``, its last measured state lies within it
+  (:func:`pilco_cli.interaction.success_and_failure`, the test rollouts' definition, applied to
+  the measured state). The rule is a pure function of what the run stores, so a resumed run stops
+  where an uninterrupted one does.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+
+import numpy as np
+
+from pilco_cli.context import LearningContext
+from pilco_cli.interaction import success_and_failure
+from pilco_cli.record import RolloutRecord, SearchSummary
+from pilco_cli.spec import Task
+
+NEGLIGIBLE_ERROR_BAR = 0.05
+
+
+def predicts_success(task: Task, summary: SearchSummary) -> bool:
+    """Whether the search's prediction at its horizon is a success with a negligible error bar."""
+    return (
+        float(summary.final_cost_mean) < task.horizon.grow_below
+        and 2.0 * float(summary.final_cost_std) <= NEGLIGIBLE_ERROR_BAR
+    )
+
+
+def learned_search(task: Task, summaries: Sequence[SearchSummary]) -> int | None:
+    """The first policy search from which every search predicts success ("learned after"), or
+    None."""
+    for j in range(len(summaries)):
+        if all(predicts_success(task, s) for s in summaries[j:]):
+            return j
+    return None
+
+
+def trial_succeeded(context: LearningContext, trial: RolloutRecord) -> bool:
+    """Whether a rollout on the system ended successful by its last measured state (module
+    docstring); False for a task without a notion of success (no success distance, no abort)."""
+    evaluation = context.task.evaluation
+    distance = context.system.tip_distance(np.asarray(trial.observed[-1]), context.params)
+    success, _ = success_and_failure(
+        np.array([trial.aborted]),
+        np.array([float(distance)]),
+        evaluation.success_distance,
+        evaluation.failure_distance,
+        aborts=bool(evaluation.abort),
+    )
+    return bool(success is not None and success[0])
+
+
+def stopping_search(
+    context: LearningContext,
+    summaries: Sequence[SearchSummary],
+    rollouts: Sequence[RolloutRecord],
+) -> int | None:
+    """The search after whose trial the stopping rule ends the run (module docstring), the first
+    one among ``summaries`` that satisfies it, or None: the rule is off, or not satisfied yet."""
+    needed = context.task.stopping.successful_trials
+    if needed is None:
+        return None
+    last_stage = len(context.task.initial_state.stages()) - 1
+    trials = {r.policy_search: r for r in rollouts if r.kind == "policy"}
+    streak = 0
+    for summary in summaries:
+        trial = trials.get(int(summary.search))
+        good = (
+            trial is not None
+            and int(summary.horizon) == context.max_horizon
+            and int(summary.stage) == last_stage
+            and predicts_success(context.task, summary)
+            and trial_succeeded(context, trial)
+        )
+        streak = streak + 1 if good else 0
+        if streak >= needed:
+            return int(summary.search)
+    return None

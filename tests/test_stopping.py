@@ -1,0 +1,160 @@
+"""The stopping rule (pilco_cli.learn.stopping): a run ends once the task is learned, judged from
+the model's predictions and the trials' measured states only.
+
+One cheap run serves the module: balancing the cart-pole from upright with a linear policy (up to
+six searches of 1.5 s), which with seed 0 predicts success with negligible error bars and balances
+in its first two trials. The rule's conditions are then checked one by one on its stored records,
+changed where a condition must fail.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import dataclasses
+import io
+import math
+from pathlib import Path
+
+import pytest
+from test_learn import _cheap_task
+
+from pilco_cli.cli import EXIT_BAD_INPUT, main
+from pilco_cli.context import run_context
+from pilco_cli.learn.stopping import learned_search, predicts_success, stopping_search
+from pilco_cli.spec import updated_task
+from pilco_cli.store import RunDirectory
+
+SEARCHES = 6
+
+
+def _balance_task(path: Path, **changes) -> Path:
+    return _cheap_task(
+        path,
+        searches=SEARCHES,
+        initial_state={"mean": [0, 0, 0, math.pi], "covariance": {"diagonal": [1e-4] * 4}},
+        horizon={"initial": 1.5, "max": 1.5},
+        policy={"kind": "linear"},
+        random_rollouts={"count": 2, "duration": 1.5},
+        optimizer={"gp_iterations": 30, "policy_iterations": 20, "policy_restarts": 0},
+        stopping={"successful_trials": 2},
+        **changes,
+    )
+
+
+@pytest.fixture(scope="module")
+def stopped(tmp_path_factory) -> tuple[Path, str]:
+    """(run directory, the training log on stdout) of the balance task with
+    ``successful_trials: 2``."""
+    base = tmp_path_factory.mktemp("stopping")
+    task = _balance_task(base / "task.yaml")
+    log = io.StringIO()
+    with contextlib.redirect_stdout(log):
+        assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
+    (base / "run" / "run.lock").unlink(missing_ok=True)
+    return base / "run", log.getvalue()
+
+
+def test_the_run_stops_once_two_searches_in_a_row_are_learned(stopped) -> None:
+    run_dir, log = stopped
+    run = RunDirectory.open(run_dir)
+    context = run_context(run)
+    summaries, rollouts = run.search_summaries(), run.rollouts()
+    assert 2 <= len(summaries) < SEARCHES
+    last = len(summaries) - 1
+    assert stopping_search(context, summaries, rollouts) == last
+    # It stopped at the first search that satisfied the rule: not one search later.
+    assert stopping_search(context, summaries[:-1], rollouts) is None
+    for summary in summaries[-2:]:
+        assert predicts_success(context.task, summary)
+        assert summary.horizon == context.max_horizon
+    assert len([r for r in rollouts if r.kind == "policy"]) == len(summaries)  # every trial ran
+    assert f"up to search {last}, predicted success at the maximum horizon" in log
+    run.close()
+
+
+def test_a_resumed_stopped_run_adds_nothing_and_evaluate_reports_the_stop(
+    stopped, tmp_path: Path, capsys
+) -> None:
+    import shutil
+
+    run_dir = Path(shutil.copytree(stopped[0], tmp_path / "run"))
+    (run_dir / "run.lock").unlink(missing_ok=True)
+    before = len(RunDirectory.open(run_dir).search_summaries())
+    assert main(["train", "--resume", str(run_dir)]) == 0
+    assert len(RunDirectory.open(run_dir).search_summaries()) == before
+    capsys.readouterr()
+    assert main(["evaluate", str(run_dir), "--rollouts", "5"]) == 0
+    summary = RunDirectory.open(run_dir).evaluation().summary
+    assert summary["stopped_after_search"] == before - 1
+
+
+def test_each_condition_of_the_rule_is_needed(stopped) -> None:
+    run = RunDirectory.open(stopped[0])
+    context = run_context(run)
+    summaries, rollouts = run.search_summaries(), run.rollouts()
+    last = len(summaries) - 1
+    trial = {r.policy_search: i for i, r in enumerate(rollouts) if r.kind == "policy"}
+
+    def rule(k: int | None, summaries=summaries, rollouts=rollouts) -> int | None:
+        task = updated_task(context.task, {"stopping.successful_trials": k})
+        return stopping_search(dataclasses.replace(context, task=task), summaries, rollouts)
+
+    assert rule(None) is None  # off
+    assert rule(len(summaries) + 1) is None  # not enough searches yet
+    first_good = rule(1)
+    assert first_good is not None and first_good >= last - 1
+
+    def changed_trial(search: int, **fields) -> list:
+        changed = list(rollouts)
+        changed[trial[search]] = changed[trial[search]]._replace(**fields)
+        return changed
+
+    # An aborted trial, or one whose measured end lies off the target, breaks the streak.
+    assert rule(2, rollouts=changed_trial(last, aborted=True)) is None
+    observed = rollouts[trial[last]].observed.copy()
+    observed[-1, 0] += 0.5  # the cart half a metre off: the tip is too
+    assert rule(2, rollouts=changed_trial(last, observed=observed)) is None
+    # ... but the true state is not what the rule looks at: a real system does not report it.
+    states = rollouts[trial[last]].states.copy()
+    states[-1, 0] += 0.5
+    assert rule(2, rollouts=changed_trial(last, states=states)) == last
+    # A search below the maximum horizon, or with a 2-sigma error bar over 0.05, breaks it too.
+    short = [*summaries[:-1], summaries[-1]._replace(horizon=summaries[-1].horizon - 1)]
+    assert rule(2, summaries=short) is None
+    wide = [*summaries[:-1], summaries[-1]._replace(final_cost_std=0.03)]
+    assert rule(2, summaries=wide) is None
+    assert learned_search(context.task, wide) is None
+    run.close()
+
+
+def test_a_rule_without_a_notion_of_success_is_refused(tmp_path: Path, capsys) -> None:
+    task = _balance_task(tmp_path / "task.yaml")
+    text = task.read_text().replace("success_distance: 0.03", "success_distance: null")
+    task.write_text(text)
+    assert main(["validate", str(task)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "stopping.successful_trials" in err[0], err
+    assert "set evaluation.success_distance" in err[0]
+
+
+def test_the_offline_tool_reads_the_stop_and_its_success_off_a_finished_run(
+    stopped, tmp_path: Path, capsys
+) -> None:
+    """benchmarks/stopping_offline.py on the stopped run, evaluated with its learning curve: the
+    rule with k = 2 stops where the run stopped; k = 3 never does, and reports the whole run."""
+    import shutil
+    import sys
+
+    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
+    from stopping_offline import stop_figures
+
+    run_dir = Path(shutil.copytree(stopped[0], tmp_path / "run"))
+    assert main(["evaluate", str(run_dir), "--all-searches", "--rollouts", "6"]) == 0
+    capsys.readouterr()
+    with RunDirectory.open(run_dir) as run:
+        curve, searches = run.evaluation_curve(), len(run.search_summaries())
+        total = run.experience().total
+    two, three = stop_figures(run_dir, [2, 3])
+    assert two["stops_after_search"] == searches - 1 and three["stops_after_search"] is None
+    assert two["interaction_s"] == three["interaction_s"] == total
+    assert two["success"] == float(curve.success_rate[-1]) == three["final_success"]
