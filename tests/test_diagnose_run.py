@@ -1,0 +1,58 @@
+"""benchmarks/diagnose_run.py on the session's cheap run: one row per search whose prediction is
+the search's own, the Gaussian KL against closed forms, and the restart and rich-data figures."""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from pilco_cli.store import RunDirectory
+
+BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
+
+
+def _tool():
+    """The diagnose_run module of benchmarks/ (not a package)."""
+    if str(BENCHMARKS) not in sys.path:
+        sys.path.insert(0, str(BENCHMARKS))
+    import diagnose_run
+
+    return diagnose_run
+
+
+def test_gaussian_kl_matches_closed_forms() -> None:
+    gaussian_kl = _tool().gaussian_kl
+    rng = np.random.default_rng(3)
+    root = rng.normal(size=(3, 3))
+    cov = root @ root.T + np.eye(3)
+    mean = rng.normal(size=3)
+    assert gaussian_kl(mean, cov, mean, cov) == pytest.approx(0.0, abs=1e-9)
+    # 1-d: KL(N(0, s^2) || N(m, 1)) = (s^2 + m^2 - 1) / 2 - log s
+    s, m = 0.5, 1.5
+    expected = (s**2 + m**2 - 1) / 2 - np.log(s)
+    got = gaussian_kl(np.zeros(1), np.eye(1) * s**2, np.full(1, m), np.eye(1))
+    assert got == pytest.approx(expected, rel=1e-7)  # the jitter of 1e-9 on each variance
+
+
+def test_one_row_per_search_with_its_own_prediction(
+    cheap_trained_run, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    run_dir = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
+    arguments = ["--rollouts", "20", "--restarts", "1", "--iterations", "2", "--rich-data", "10"]
+    monkeypatch.setattr(sys, "argv", ["diagnose_run.py", str(run_dir), *arguments, "--json"])
+    _tool().main()
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    with RunDirectory.open(run_dir) as run:
+        summaries = run.search_summaries()
+    assert [row["search"] for row in rows] == [s.search for s in summaries]
+    for row, summary in zip(rows, summaries, strict=True):
+        assert row["V_predicted"] == pytest.approx(float(summary.predicted_V), rel=1e-8)
+        assert row["stored_objective"] == float(summary.objective)
+        assert np.isfinite(row["best_fresh_objective"]) and row["rich_n"] > summary.n
+        assert 0.0 <= row["V_empirical"] <= row["horizon"] + 1  # costs lie in [0, 1]
+        assert row["verdict"].startswith("model")
