@@ -31,7 +31,7 @@ from pilco_cli.spec import dump_task, load_task
 from pilco_cli.store import RunDirectory
 from pilco_cli.sweep.manifest import COMPLETE, FAILED, Manifest, read_manifest
 from pilco_cli.sweep.plan import parse_grid, parse_seeds, resolve_variants, variant_name
-from pilco_cli.sweep.summary import statistics, step_curves
+from pilco_cli.sweep.summary import statistics, step_curves, success_mark_after
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -228,19 +228,47 @@ def test_sweep_report_statistics_are_those_of_the_run_files(swept, capsys) -> No
             assert stats["median"] == pytest.approx(np.median(values))
             assert stats["q25"] == pytest.approx(np.quantile(values, 0.25))
             assert stats["min"] == pytest.approx(min(values))
+        marks = []
+        for seed in (0, 1):
+            with RunDirectory.open(base / "sweep" / variant / f"seed-{seed}") as run:
+                marks.append(success_mark_after(run.evaluation_curve()))
+        stats = data["variants"][variant]["success_mark_after_s"]
+        assert stats["n"] == 2 and stats["max"] == (
+            "never" if None in marks else pytest.approx(max(marks))
+        )
     assert data["reproduces"] == "3.2"
     assert "Table 3.2" in (report / "summary.md").read_text()
     assert [r["state"] for r in data["incomplete"]] == [FAILED, FAILED]
 
 
+def test_95_percent_success_after_is_the_first_curve_entry_that_reaches_it() -> None:
+    from pilco_cli.record import LearningCurve
+
+    def curve(rates: list[float]) -> LearningCurve:
+        k = len(rates)
+        interaction = np.arange(1.0, k + 1.0) * 2.5
+        figures = np.zeros(k)
+        return LearningCurve(
+            np.arange(k), interaction, np.array(rates), figures, figures, figures, 10, 0
+        )
+
+    assert success_mark_after(curve([0.1, 0.96, 0.9, 0.99])) == 5.0  # the first, not the last
+    assert success_mark_after(curve([0.1, 0.949, 0.95])) == 7.5  # at least 95 %
+    assert success_mark_after(curve([0.5, 0.9])) is None
+    assert success_mark_after(curve([np.nan, np.nan])) is None  # a task without success rate
+    assert success_mark_after(None) is None
+
+
 def test_a_manifest_of_an_earlier_version_describes_the_same_sweep() -> None:
-    """A task dumped before a setting existed (here: without model.predictive_variance and
-    model.added_variance, which take their defaults) is the same task; another value is not."""
+    """A task dumped before a setting existed (here: without model.predictive_variance,
+    model.added_variance and stopping, which take their defaults) is the same task; another value
+    is not."""
     task = load_task(Path(__file__).resolve().parent.parent / "tasks" / "cartpole.yaml")
     text = dump_task(task)
     older = yaml.safe_load(text)
     for key in ("predictive_variance", "added_variance"):
         del older["model"][key]
+    del older["stopping"]
 
     def manifest(task_yaml: str) -> Manifest:
         return Manifest("cartpole", "tasks/cartpole.yaml", task_yaml, {}, {}, 1, None, [])

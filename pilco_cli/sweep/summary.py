@@ -7,8 +7,10 @@ manifest (the worker's clock, summed over the attempts of a resumed run), and wr
 
 - ``summary.md`` and ``summary.json``: per variant, over its complete seeds, the median,
   interquartile range (25th-75th percentile), minimum and maximum of the success and failure
-  rates, the interaction time, "learned after", the predicted and empirical V and the training
-  wall time; a seed that never learned counts as "never" (+inf) in "learned after". Where the task
+  rates, the interaction time (before the tested policy, and in all), "learned after", "95 %
+  success after" (the interaction the first policy whose tested success on the learning curve
+  reached 95 % learned from), the predicted and empirical V and the training wall time; a seed
+  that never learned or never reached 95 % counts as "never" (+inf) there. Where the task
   names the report's table it reproduces (``reproduces``), the table's row stands beside ours.
   The runs that are not complete are listed with their state;
 - ``learning_curves.png``: success rate (and failure rate) against interaction time, the median
@@ -34,11 +36,14 @@ METRICS = (
     ("success_rate", "success", "percent"),
     ("failure_rate", "failure", "percent"),
     ("interaction_time_s", "interaction (s)", "seconds"),
+    ("total_interaction_s", "total interaction (s)", "seconds"),
     ("learned_after_s", "learned after (s)", "seconds"),
+    ("success_mark_after_s", "95 % success after (s)", "seconds"),
     ("V_predicted", "V predicted", "number"),
     ("V_empirical", "V empirical", "number"),
     ("train_wall_s", "training wall time (s)", "seconds"),
 )
+SUCCESS_MARK = 0.95  # "95 % success after": the first search whose tested success reaches it
 REFERENCE_KEYS = {
     "success_rate": "success_rate",
     "failure_rate": "failure_rate",
@@ -84,10 +89,21 @@ def collect_runs(sweep_dir: Path, manifest: Manifest) -> list[dict[str, Any]]:
             summary = dict(run.evaluation().summary)
             curve = run.evaluation_curve()
         summary["train_wall_s"] = (entry.result or {}).get("train_wall_s")
+        summary["success_mark_after_s"] = success_mark_after(curve)
         runs.append(
             {"variant": entry.variant, "seed": entry.seed, "summary": summary, "curve": curve}
         )
     return runs
+
+
+def success_mark_after(curve, mark: float = SUCCESS_MARK) -> float | None:
+    """The interaction time the first policy with a tested success rate of at least ``mark``
+    learned from (the learning curve's entry), or None: no search reached it, or the run has no
+    curve or no success rate."""
+    if curve is None:
+        return None
+    reached = np.flatnonzero(np.asarray(curve.success_rate, dtype=float) >= mark)
+    return float(np.asarray(curve.interaction_s)[reached[0]]) if reached.size else None
 
 
 def variant_statistics(runs: list[dict[str, Any]], variant: str) -> dict[str, Any]:
