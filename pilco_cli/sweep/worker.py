@@ -244,9 +244,19 @@ def execute_run(order: RunOrder) -> dict[str, Any]:
                         flush=True,
                     )
 
+                def rolled_out(done: int, total: int) -> None:
+                    # A system that runs its test rollouts a group at a time (a rig over a
+                    # socket, a Gymnasium environment) can take minutes per search: stop between
+                    # groups, not only between searches.
+                    if Path(order.stop_file).exists():
+                        raise KeyboardInterrupt
+
                 try:
                     result, curve = evaluate_all_searches(
-                        run, rollouts=order.curve_rollouts, on_search=evaluated
+                        run,
+                        rollouts=order.curve_rollouts,
+                        on_search=evaluated,
+                        on_rollouts=rolled_out,
                     )
                 except KeyboardInterrupt:
                     status.stage("interrupted")
