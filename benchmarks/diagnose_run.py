@@ -23,9 +23,12 @@ For each stored policy search j (its policy, model and horizon T_j):
   model, the search was limited by what the data said about that region, not by the optimiser.
 
 Verdict per search, from the model figures: ``model`` when the mean per-step cost gap
-|V_pred - V_emp| / (T_j + 1) exceeds 0.05 or the final KL exceeds 2 nats, else ``model ok``; with
-restarts, ``stuck`` when a fresh start's objective is lower by more than 5 % of the stored one
-and its empirical V is lower too.
+|V_pred - V_emp| / (T_j + 1) exceeds 0.05 or the largest gap at one step exceeds 0.2, else
+``model ok``; with restarts, ``stuck`` when a fresh start's objective is lower by more than 5 % of
+the stored one and its empirical V is lower too. The KL is reported beside, not judged: a few
+rollouts that fail (a start in the tails of p(x_0)) make the empirical covariance, and so the
+KL, large while V and the cost of every step agree (cart-pole: KL 7201 with V 14.6 against
+14.8).
 """
 
 from __future__ import annotations
@@ -38,7 +41,7 @@ import time
 import numpy as np
 
 COST_GAP = 0.05  # mean per-step |predicted - empirical| cost above which the model is wrong
-KL_LIMIT = 2.0  # nats, final-state KL(empirical || predicted) above which the model is wrong
+STEP_GAP = 0.2  # largest |predicted - empirical| expected cost at one step: the model is wrong
 BETTER = 0.05  # a fresh start's objective lower by this share of the stored one: stuck
 
 
@@ -154,7 +157,8 @@ def main() -> None:
             "final_kl": kl,
         }
         gap = abs(row["V_predicted"] - row["V_empirical"]) / (horizon + 1)
-        verdict = "model" if gap > COST_GAP or not kl <= KL_LIMIT else "model ok"
+        wrong = gap > COST_GAP or row["max_step_gap"] > STEP_GAP
+        verdict = "model" if wrong else "model ok"
         rng = np.random.default_rng([args.seed, j])  # the same fresh starts, whatever --searches
         starts = [context.initial_policy(rng) for _ in range(args.restarts)]
         if args.restarts:
