@@ -92,7 +92,7 @@ def main() -> None:
         parser.error(f"--searches: {unknown} are not stored searches of the run")
     iterations = args.iterations or context.task.optimizer.policy_iterations
     learned = list(context.learned_indices)
-    start_means, start_covs = context.start_components()
+    start_means, start_covs = context.search_start_components()
     exploration = float(context.task.cost.exploration)
 
     def on_system(policy, horizon: int, seed: int):

@@ -134,14 +134,22 @@ class LearningContext:
         )
 
     def start_components(self) -> tuple[np.ndarray, np.ndarray]:
-        """p(s_0) as the policy search sees it: one Gaussian, or the equal-weight mixture of
+        """p(s_0) as the predictions see it: one Gaussian, or the equal-weight mixture of
         ``optimizer.start_split`` (:func:`pilco_cli.propagate.split_gaussian`); (K, d), (K, d, d).
         """
+        return self._split_start(1.0)
+
+    def search_start_components(self) -> tuple[np.ndarray, np.ndarray]:
+        """p(s_0) as the policy search's objective sees it: :meth:`start_components` of p(s_0)
+        with its standard deviations scaled by ``optimizer.start_spread``."""
+        return self._split_start(float(self.task.optimizer.start_spread))
+
+    def _split_start(self, spread: float) -> tuple[np.ndarray, np.ndarray]:
         from pilco_cli.propagate import split_gaussian
 
         learned = self.task.model.learned_state
         indices = tuple(learned.index(name) for name in self.task.optimizer.start_split)
-        return split_gaussian(self.initial_mean, self.initial_cov, indices)
+        return split_gaussian(self.initial_mean, spread**2 * self.initial_cov, indices)
 
     def predict(self, horizon: int, policy, dynamics, measurement_var: np.ndarray):
         """The long-term prediction of ``policy`` under ``dynamics`` (a PredictiveGP) from p(s_0)

@@ -106,6 +106,50 @@ def test_context_components_follow_the_task() -> None:
         task_from_data(data)
 
 
+def test_the_start_spread_widens_the_search_start_and_nothing_else(tmp_path: Path, monkeypatch):
+    """optimizer.start_spread s: the policy search's p(x_0) has s times the standard deviations
+    (split after widening), the predictions keep p(x_0); and the learning loop hands the widened
+    components to the search."""
+    from test_learn import _cheap_task
+
+    import pilco_cli.learn.loop as loop
+    from pilco_cli.cli import main
+
+    task = load_task(ROOT / "tasks" / "cartpole.yaml")
+    data = task.model_dump(mode="json")
+    data["optimizer"]["start_spread"] = 1.5
+    context = build_context(task_from_data(data))
+    means, covs = context.search_start_components()
+    wide_means, wide_covs = split_gaussian(context.initial_mean, 2.25 * context.initial_cov, (3,))
+    np.testing.assert_array_equal(means, wide_means)
+    np.testing.assert_array_equal(covs, wide_covs)
+    np.testing.assert_allclose(means[:, 3], [-0.15 / np.sqrt(2), 0.15 / np.sqrt(2)])
+    plain_means, plain_covs = build_context(task).start_components()
+    np.testing.assert_array_equal(context.start_components()[1], plain_covs)
+    np.testing.assert_array_equal(context.start_components()[0], plain_means)
+
+    seen = []
+
+    def recording(*args, **kwargs):
+        seen.append((np.asarray(args[6]), np.asarray(args[7])))
+        return search_policy(*args, **kwargs)
+
+    monkeypatch.setattr(loop, "search_policy", recording)
+    small = _cheap_task(
+        tmp_path / "task.yaml",
+        searches=1,
+        optimizer={"policy_iterations": 1, "policy_restarts": 0, "start_spread": 2.0},
+        horizon={"initial": 0.2, "max": 0.2},
+    )
+    assert main(["train", str(small), "--run-dir", str(tmp_path / "run")]) == 0
+    expected = build_context(load_task(small)).search_start_components()
+    assert len(seen) == 1
+    np.testing.assert_array_equal(seen[0][0], expected[0])
+    np.testing.assert_array_equal(seen[0][1], expected[1])
+    # Sigma_0 = 0.01 I widened to 0.04 I (this optimizer section splits nothing).
+    np.testing.assert_allclose(expected[1][0].diagonal(), [0.04, 0.04, 0.04, 0.04])
+
+
 def test_mixture_prediction_combines_the_components_by_their_moments() -> None:
     setup = cartpole_setup()
     dynamics = random_dynamics(setup, 20, seed=5)

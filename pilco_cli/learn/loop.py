@@ -313,7 +313,7 @@ def _search_policy(
 
     restarts_rng = stream_rng(context.seed, Stream.POLICY_RESTARTS, search)
     restart_policies = tuple(context.initial_policy(restarts_rng) for _ in range(restarts))
-    start_means, start_covs = context.start_components()
+    start_means, start_covs = context.search_start_components()
     return search_policy(
         context.setup,
         warm.horizon,
@@ -335,7 +335,8 @@ def _search_policy(
 def _pegasus_inputs(context: LearningContext, search: int, horizon: int, model) -> dict[str, Any]:
     """What the PEGASUS objective of search ``search`` needs (Algorithm 4), when the task's
     ``propagation.method`` is ``pegasus``: its scenarios over ``horizon`` steps, drawn from p(s_0)
-    (the single Gaussian: ``optimizer.start_split`` is moment matching's) with the run's
+    (the single Gaussian, widened by ``optimizer.start_spread``: ``optimizer.start_split`` is
+    moment matching's) with the run's
     scenario stream of this search, the same for every iteration and restart of the search; and
     the GP's noise variance of its targets. Empty for moment matching."""
     propagation = context.task.propagation
@@ -344,7 +345,7 @@ def _pegasus_inputs(context: LearningContext, search: int, horizon: int, model) 
     scenarios = draw_scenarios(
         stream_rng(context.seed, Stream.PEGASUS_SCENARIOS, search),
         context.initial_mean,
-        context.initial_cov,
+        context.task.optimizer.start_spread**2 * context.initial_cov,
         propagation.scenarios,
         horizon,
         context.setup.state_dim,

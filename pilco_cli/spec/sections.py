@@ -366,6 +366,13 @@ class OptimizerSpec(SpecModel):
         description="Stop the fresh restarts once the warm start has won this many searches "
         "in a row (null: only a predicted success stops them).",
     )
+    start_spread: PositiveNumber = spec_field(
+        1.0,
+        description="Factor on the standard deviations of p(x_0) in the policy search's "
+        "objective only (before start_split splits it): above 1 the policy is trained on starts "
+        "further in the tails than the system draws. The trials, the test rollouts and every "
+        "prediction (horizon growth, the stored prediction, V predicted) keep p(x_0) itself.",
+    )
     start_split: tuple[Text, ...] = spec_field(
         (),
         description="State entries along which the policy search represents p(x_0) by a "
