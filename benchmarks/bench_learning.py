@@ -59,8 +59,9 @@ def main() -> None:
         "--keep-runs",
         action="store_true",
         help="keep the sweep's run directories under benchmarks/results/NAME/sweep/ (committed: "
-        "a sweep longer than a working session goes on in the next one; about 1 MB per "
-        "cart-pole run) instead of the git-ignored benchmarks/scratch/sweeps/NAME/",
+        "a sweep longer than a working session goes on in the next one; about 3 MB per "
+        "evaluated cart-pole run, its 1000 test rollouts included) instead of the git-ignored "
+        "benchmarks/scratch/sweeps/NAME/",
     )
     args = parser.parse_args()
     from pilco_cli.spec import load_task

@@ -10,6 +10,7 @@ initial_state:
   mean: [0.0, 0.0, 0.0, 0.0]
   covariance:
     diagonal: [0.01, 0.01, 0.01, 0.01]
+  continuation: []
 measurement_noise: [0.001, 0.001, 0.001, 0.001]
 cost:
   kind: saturating
@@ -26,12 +27,15 @@ model:
   max_signal_to_noise: 500.0
   max_length_scale_ratio: 100.0
   sparse: {inducing_points: 300, threshold: 400}
+  predictive_variance: gp
+  added_variance: null
 optimizer:
   gp_iterations: 300
   policy_iterations: 120
   policy_restarts: 1
   restart_patience: null
   start_split: [theta]
+propagation: {method: moment_matching, scenarios: 10}
 evaluation:
   rollouts: 1000
   duration: 6.3
