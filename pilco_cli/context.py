@@ -137,19 +137,24 @@ class LearningContext:
         """p(s_0) as the predictions see it: one Gaussian, or the equal-weight mixture of
         ``optimizer.start_split`` (:func:`pilco_cli.propagate.split_gaussian`); (K, d), (K, d, d).
         """
-        return self._split_start(1.0)
+        return self._split_start(self.initial_cov)
+
+    @property
+    def search_initial_cov(self) -> np.ndarray:
+        """The covariance of p(s_0) as the policy search's objective sees it: its standard
+        deviations scaled by ``optimizer.start_spread``."""
+        return float(self.task.optimizer.start_spread) ** 2 * self.initial_cov
 
     def search_start_components(self) -> tuple[np.ndarray, np.ndarray]:
-        """p(s_0) as the policy search's objective sees it: :meth:`start_components` of p(s_0)
-        with its standard deviations scaled by ``optimizer.start_spread``."""
-        return self._split_start(float(self.task.optimizer.start_spread))
+        """:meth:`start_components` of the policy search's p(s_0) (:attr:`search_initial_cov`)."""
+        return self._split_start(self.search_initial_cov)
 
-    def _split_start(self, spread: float) -> tuple[np.ndarray, np.ndarray]:
+    def _split_start(self, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from pilco_cli.propagate import split_gaussian
 
         learned = self.task.model.learned_state
         indices = tuple(learned.index(name) for name in self.task.optimizer.start_split)
-        return split_gaussian(self.initial_mean, spread**2 * self.initial_cov, indices)
+        return split_gaussian(self.initial_mean, cov, indices)
 
     def predict(self, horizon: int, policy, dynamics, measurement_var: np.ndarray):
         """The long-term prediction of ``policy`` under ``dynamics`` (a PredictiveGP) from p(s_0)

@@ -345,7 +345,7 @@ def _pegasus_inputs(context: LearningContext, search: int, horizon: int, model) 
     scenarios = draw_scenarios(
         stream_rng(context.seed, Stream.PEGASUS_SCENARIOS, search),
         context.initial_mean,
-        context.task.optimizer.start_spread**2 * context.initial_cov,
+        context.search_initial_cov,
         propagation.scenarios,
         horizon,
         context.setup.state_dim,
