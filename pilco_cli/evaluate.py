@@ -24,7 +24,8 @@ Definitions used for the table rows (Tables 3.2-3.12):
   reported as the interaction time of the data that search was trained on and the number of
   trials in it (random ones included, as footnote 29 counts them);
 - first trial from which every trial succeeds: the first learning rollout from which all later
-  learning rollouts end within the success distance, given as its rollout index;
+  learning rollouts succeed by their true final state (the test rollouts' definition above),
+  given as its rollout index;
 - stopped after: the search after whose trial the task's stopping rule ended the run
   (:mod:`pilco_cli.learn.stopping`), or None.
 
@@ -57,6 +58,7 @@ from pilco_cli.interaction import (
     incurred_distance_and_cost,
     interact,
     policy_controller,
+    rollouts_succeeded,
     success_and_failure,
 )
 from pilco_cli.learn.stopping import learned_search, stopping_search
@@ -158,15 +160,15 @@ def learning_statistics(context: LearningContext, run: RunDirectory, search: int
         learned_after_trials = experience.trials_before(learned)
         learned_after_s = experience.before(learned)
 
-    success_distance = context.task.evaluation.success_distance
     first_successful = None
-    if success_distance is not None:
-        ends = []
-        for r in rollouts:
-            final = context.system.tip_distance(r.states[-1], context.params)
-            ends.append((not r.aborted) and float(final) <= success_distance)
-        for index in range(len(ends)):
-            if all(ends[index:]) and rollouts[index].kind == "policy":
+    trials_succeeded = rollouts_succeeded(
+        context,
+        np.stack([r.states[-1] for r in rollouts]),
+        np.array([r.aborted for r in rollouts]),
+    )
+    if trials_succeeded is not None:
+        for index in range(len(rollouts)):
+            if trials_succeeded[index:].all() and rollouts[index].kind == "policy":
                 first_successful = index  # the rollout's index, as /rollouts/NNN
                 break
     return {
@@ -215,10 +217,7 @@ def evaluate_run(
 
     aborted = np.asarray(result.aborted, dtype=bool)
     final = distance[np.arange(count), np.asarray(result.length)]
-    ev = task.evaluation
-    success, failure = success_and_failure(
-        aborted, final, ev.success_distance, ev.failure_distance, bool(ev.abort)
-    )
+    success, failure = success_and_failure(task.evaluation, aborted, final)
     summary = {
         "rollouts": count,
         "search": index,

@@ -16,6 +16,7 @@ from pilco_cli.context import LearningContext
 from pilco_cli.learn.data import policy_features
 from pilco_cli.policies import policy_actions
 from pilco_cli.record import RolloutRecord
+from pilco_cli.spec import EvaluationSpec
 from pilco_cli.systems.integrate import Rollouts, simulate
 
 Controller = Callable[[np.ndarray, int], np.ndarray]
@@ -126,26 +127,35 @@ def incurred_distance_and_cost(
 
 
 def success_and_failure(
-    aborted: np.ndarray,
-    final_distance: np.ndarray,
-    success_distance: float | None,
-    failure_distance: float | None,
-    aborts: bool,
+    evaluation: EvaluationSpec, aborted: np.ndarray, final_distance: np.ndarray
 ) -> tuple[np.ndarray | None, np.ndarray]:
     """Per rollout: success and failure by its end (the definition of :mod:`pilco_cli.evaluate`).
 
     With a success distance, success is "not aborted and d(x_T) <= success distance"; without
     one, a task whose rollouts can be aborted counts the rollouts that were not as successes
     (Table 3.12: the unicycle "stabilised for 30 s" against "fall-over"), and any other task has
-    no success rate (None). Failure is "aborted or d(x_T) > failure distance".
+    no success rate (None; :attr:`EvaluationSpec.defines_success`). Failure is "aborted or
+    d(x_T) > failure distance".
     """
     aborted = np.asarray(aborted, dtype=bool)
     final_distance = np.asarray(final_distance, dtype=float)
-    if success_distance:
-        success = (~aborted) & (final_distance <= success_distance)
-    elif aborts:
-        success = ~aborted
-    else:
+    if not evaluation.defines_success:
         success = None
+    elif evaluation.success_distance is not None:
+        success = (~aborted) & (final_distance <= evaluation.success_distance)
+    else:
+        success = ~aborted
+    failure_distance = evaluation.failure_distance
     failure = aborted | (final_distance > failure_distance) if failure_distance else aborted
     return success, failure
+
+
+def rollouts_succeeded(
+    context: LearningContext, final_states: np.ndarray, aborted: np.ndarray
+) -> np.ndarray | None:
+    """Per rollout, whether it ended successful (:func:`success_and_failure`), judged on its
+    final system states (B, D_sys): the true ones of a test rollout or the measured ones of a
+    trial; None for a task without a notion of success."""
+    distance = context.system.tip_distance(np.asarray(final_states), context.params)
+    success, _ = success_and_failure(context.task.evaluation, aborted, np.atleast_1d(distance))
+    return success

@@ -280,18 +280,24 @@ def test_above_the_threshold_the_dynamics_model_is_sparse(tmp_path: Path, capsys
 
 def test_success_and_failure_of_test_rollouts() -> None:
     from pilco_cli.interaction import success_and_failure
+    from pilco_cli.spec import EvaluationSpec
+
+    def evaluation(**fields) -> EvaluationSpec:
+        return EvaluationSpec(duration=1.0, distance_bins=[0.1], **fields)
 
     aborted = np.array([False, False, False, True])
     final = np.array([0.01, 0.08, 0.9, 0.01])
-    success, failure = success_and_failure(aborted, final, 0.06, 0.6, aborts=True)
+    limits = {"success_distance": 0.06, "failure_distance": 0.6, "abort": {"theta": 1.0}}
+    success, failure = success_and_failure(evaluation(**limits), aborted, final)
     assert success.tolist() == [True, False, False, False]  # an aborted rollout never succeeds
     assert failure.tolist() == [False, False, True, True]
     # The unicycle (Table 3.12): no success distance, rollouts end early when it falls over.
-    success, failure = success_and_failure(aborted, final, None, None, aborts=True)
+    success, failure = success_and_failure(evaluation(abort={"theta": 1.0}), aborted, final)
     assert success.tolist() == [True, True, True, False]
     assert failure.tolist() == [False, False, False, True]
     # Neither a success distance nor aborts: no success rate to report.
-    success, _ = success_and_failure(aborted, final, None, 0.6, aborts=False)
+    assert not evaluation(failure_distance=0.6).defines_success
+    success, _ = success_and_failure(evaluation(failure_distance=0.6), aborted, final)
     assert success is None
 
 

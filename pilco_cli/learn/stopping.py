@@ -14,7 +14,7 @@ states, never test rollouts.
   horizon from the last start distribution, predicted success there, and had a successful trial
   on the system. A trial succeeds when it was not aborted and, with an
   ``evaluation.success_distance``, its last measured state lies within it
-  (:func:`pilco_cli.interaction.success_and_failure`, the test rollouts' definition, applied to
+  (:func:`pilco_cli.interaction.rollouts_succeeded`, the test rollouts' definition, applied to
   the measured state). The rule is a pure function of what the run stores, so a resumed run stops
   where an uninterrupted one does.
 """
@@ -26,7 +26,7 @@ from collections.abc import Sequence
 import numpy as np
 
 from pilco_cli.context import LearningContext
-from pilco_cli.interaction import success_and_failure
+from pilco_cli.interaction import rollouts_succeeded
 from pilco_cli.record import RolloutRecord, SearchSummary
 from pilco_cli.spec import Task
 
@@ -53,14 +53,8 @@ def learned_search(task: Task, summaries: Sequence[SearchSummary]) -> int | None
 def trial_succeeded(context: LearningContext, trial: RolloutRecord) -> bool:
     """Whether a rollout on the system ended successful by its last measured state (module
     docstring); False for a task without a notion of success (no success distance, no abort)."""
-    evaluation = context.task.evaluation
-    distance = context.system.tip_distance(np.asarray(trial.observed[-1]), context.params)
-    success, _ = success_and_failure(
-        np.array([trial.aborted]),
-        np.array([float(distance)]),
-        evaluation.success_distance,
-        evaluation.failure_distance,
-        aborts=bool(evaluation.abort),
+    success = rollouts_succeeded(
+        context, np.asarray(trial.observed[-1])[None], np.array([trial.aborted])
     )
     return bool(success is not None and success[0])
 

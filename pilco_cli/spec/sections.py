@@ -432,6 +432,12 @@ class EvaluationSpec(SpecModel):
         unit="state units",
     )
 
+    @property
+    def defines_success(self) -> bool:
+        """Whether a rollout can succeed: by a success distance, or, without one, by not being
+        aborted (the unicycle, Table 3.12)."""
+        return self.success_distance is not None or bool(self.abort)
+
     def abort_limits(self, layout: StateLayout) -> tuple[tuple[int, float], ...]:
         """``(index into layout, limit)`` of each abort condition, in the layout's order."""
         unknown = sorted(set(self.abort) - set(layout.state_names))

@@ -225,10 +225,7 @@ class Task(SpecModel):
                     f"{action.limit:g} {action.unit}",
                     f"use at most {action.limit:g}",
                 )
-        evaluation = self.evaluation
-        if self.stopping.successful_trials is not None and not (
-            evaluation.success_distance or evaluation.abort
-        ):
+        if self.stopping.successful_trials is not None and not self.evaluation.defines_success:
             raise FieldError(
                 "stopping.successful_trials",
                 "needs a notion of a successful trial, and the task has neither "
