@@ -269,6 +269,7 @@ def evaluate(
     search: opt.Search = None,
     all_searches: opt.AllSearches = False,
     start: opt.Start = None,
+    system: opt.SystemChanges = None,
     as_json: Annotated[bool, typer.Option("--json", help="Print the result as JSON.")] = False,
 ) -> None:
     """Test a learned policy on many rollouts (Algorithm 3).
@@ -278,12 +279,19 @@ def evaluate(
     on stderr; the last search's evaluation is stored with the learning curve (evaluation/curve:
     interaction time, success and failure rates and V per search), and --json adds the key
     "curve". An evaluation without --all-searches replaces the stored one and drops its curve.
-    With --start NAME the rollouts start from that stage of the task's continuation; that
-    evaluation is printed and not stored.
+    With --start NAME the rollouts start from that stage of the task's continuation, with
+    --system NAME=VALUE they run on a system whose physical parameter differs from the one the
+    policy learned on (robustness); such an evaluation is printed and not stored.
     """
     from rich.console import Console
 
-    from pilco_cli.evaluate import evaluate_all_searches, evaluate_run, json_curve, json_summary
+    from pilco_cli.evaluate import (
+        evaluate_all_searches,
+        evaluate_run,
+        json_curve,
+        json_summary,
+        parse_system_changes,
+    )
     from pilco_cli.progress import (
         curve_table,
         key_value_table,
@@ -302,6 +310,14 @@ def evaluate(
             "--all-searches stores a learning curve from p(x0), --start tests from a stage",
             fix="pass one of --all-searches and --start",
         )
+
+    changes = parse_system_changes(system or [])
+    if all_searches and changes:
+        raise PilcoUserError(
+            "--all-searches stores a learning curve on the run's system, --system tests another",
+            fix="pass one of --all-searches and --system",
+        )
+    stored = start is None and not changes
 
     def show_search(done: int, total: int, summary: dict) -> None:
         typer.echo(search_evaluation_line(done, total, summary), err=True)
@@ -322,19 +338,26 @@ def evaluate(
                 search=search,
                 on_rollouts=show_rollouts,
                 start=start,
+                system_changes=changes,
             )
-        if start is None:
+        if stored:
             run.write_evaluation(result, curve)
     if as_json:
         shown = json_summary(result.summary)
         if start is not None:
             shown["start"] = start
+        if changes:
+            shown["system_changes"] = changes
         typer.echo(json.dumps(shown if curve is None else {**shown, "curve": json_curve(curve)}))
         return
     console = Console()
     title = f"{run.path.name}: policy of search {result.summary['search']}"
     if start is not None:
-        title += f", from the start distribution '{start}' (not stored)"
+        title += f", from the start distribution '{start}'"
+    if changes:
+        title += ", on the system with " + ", ".join(f"{k}={v:g}" for k, v in changes.items())
+    if not stored:
+        title += " (not stored)"
     console.print(key_value_table(title, summary_rows(result.summary)))
     if curve is not None:
         console.print(curve_table(curve))

@@ -47,12 +47,13 @@ actions and costs for the unicycle). ``--rollouts`` is held to the same bounds.
 
 from __future__ import annotations
 
-from collections.abc import Callable
+import math
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
 
-from pilco_cli.context import LearningContext, Stream, run_context, stream_rng
+from pilco_cli.context import LearningContext, Stream, build_context, run_context, stream_rng
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.interaction import (
     incurred_distance_and_cost,
@@ -63,6 +64,7 @@ from pilco_cli.interaction import (
 )
 from pilco_cli.learn.stopping import learned_search, stopping_search
 from pilco_cli.record import CURVE_ARRAYS, EvaluationRecord, LearningCurve
+from pilco_cli.spec import task_on_changed_system
 from pilco_cli.spec.limits import (
     LIMITS_DOC,
     MAX_TEST_ROLLOUTS,
@@ -183,6 +185,30 @@ def learning_statistics(context: LearningContext, run: RunDirectory, search: int
     }
 
 
+def parse_system_changes(assignments: Sequence[str]) -> dict[str, float]:
+    """``--system NAME=VALUE`` options as {name: value}: each name once, each value a finite
+    number (whether the name is a parameter of the system is the task's to say)."""
+    changes: dict[str, float] = {}
+    for text in assignments:
+        name, equals, value = (part.strip() for part in text.partition("="))
+        if not equals or not name.isidentifier():
+            raise PilcoUserError(
+                f"'{text}' is not NAME=VALUE", where="--system", fix="pass e.g. --system m2=0.55"
+            )
+        if name in changes:
+            raise PilcoUserError(f"'{name}' is changed twice", where="--system", fix="name it once")
+        try:
+            number = float(value)
+        except ValueError:
+            number = math.nan
+        if not math.isfinite(number):
+            raise PilcoUserError(
+                f"'{value}' is not a finite number", where=f"--system {name}", fix="e.g. 0.55"
+            )
+        changes[name] = number
+    return changes
+
+
 def evaluate_run(
     run: RunDirectory,
     *,
@@ -191,14 +217,25 @@ def evaluate_run(
     search: int | None = None,
     on_rollouts: Callable[[int, int], None] | None = None,
     start: str | None = None,
+    system_changes: Mapping[str, float] | None = None,
 ) -> EvaluationRecord:
     """Algorithm 3 on a run: R test rollouts of the chosen search's policy, and the prediction,
     from p(x_0) or from the continuation stage named ``start`` (both rollouts and prediction);
     ``on_rollouts(done, R)`` follows the rollouts of a system that runs them a group at a time
-    (a Gymnasium environment, a rig)."""
+    (a Gymnasium environment, a rig).
+
+    With ``system_changes`` (physical parameter -> value) the rollouts run on a system that
+    differs from the one the policy was learned on (a robustness test: model mismatch); their
+    distance, cost and success are measured on it, while the prediction stays the model's, of
+    the system it learned."""
     context = run_context(run)
+    tested_on = context
+    if system_changes:
+        changed = task_on_changed_system(context.task, system_changes, where="--system")
+        tested_on = build_context(changed, seed=context.seed)
     if start is not None:
         context = context.at_stage(context.stage_index(start))
+        tested_on = tested_on.at_stage(tested_on.stage_index(start))
     task = context.task
     index = _search_index(run, search)
     steps = context.steps(task.evaluation.duration)
@@ -206,9 +243,9 @@ def evaluate_run(
     tested = run.search(index)
     rng = stream_rng(context.seed if seed is None else seed, Stream.EVALUATION)
     controller = policy_controller(context, tested.policy)
-    result = interact(context, controller, steps, rng, count, on_rollouts)
+    result = interact(tested_on, controller, steps, rng, count, on_rollouts)
     states = np.asarray(result.states)
-    distance, cost = incurred_distance_and_cost(context, result)
+    distance, cost = incurred_distance_and_cost(tested_on, result)
 
     model = tested.model.build()
     prediction = context.predict(steps, tested.policy, *context.propagation_model(model))
@@ -229,6 +266,8 @@ def evaluate_run(
         "evaluation_duration_s": float(steps * context.dt),
         "start": "task" if start is None else start,
     }
+    if system_changes:
+        summary["system_changes"] = {name: float(v) for name, v in system_changes.items()}
     return EvaluationRecord(
         states=states,
         actions=np.asarray(result.actions),

@@ -13,6 +13,7 @@ from collections.abc import Callable
 import numpy as np
 
 from pilco_cli.context import LearningContext
+from pilco_cli.errors import PilcoUserError
 from pilco_cli.learn.data import policy_features
 from pilco_cli.policies import policy_actions
 from pilco_cli.record import RolloutRecord
@@ -72,19 +73,39 @@ def interact(
     (:mod:`pilco_cli.systems.external`)."""
     mean, cov = start or (context.system_initial_mean, context.system_initial_cov)
     x0 = rng.multivariate_normal(mean, cov, count)
-    return simulate(
-        context.system,
-        context.params,
-        x0,
-        controller,
-        steps,
-        context.dt,
-        context.task.control.hold,
-        np.asarray(context.task.measurement_noise, dtype=np.float64),
-        rng,
-        abort=abort_condition(context),
-        on_rollouts=on_rollouts,
-    )
+    with np.errstate(over="ignore", invalid="ignore"):  # a divergence is refused below
+        rollouts = simulate(
+            context.system,
+            context.params,
+            x0,
+            controller,
+            steps,
+            context.dt,
+            context.task.control.hold,
+            np.asarray(context.task.measurement_noise, dtype=np.float64),
+            rng,
+            abort=abort_condition(context),
+            on_rollouts=on_rollouts,
+        )
+    _refuse_divergence(context, rollouts)
+    return rollouts
+
+
+def _refuse_divergence(context: LearningContext, rollouts: Rollouts) -> None:
+    """A rollout whose true state is not finite before its end: the integration diverged (the
+    system's parameters, or a time step too long for them), and nothing learned from it or
+    measured on it would mean anything."""
+    steps = np.arange(rollouts.states.shape[1])
+    valid = steps[None, :] <= np.asarray(rollouts.length)[:, None]
+    diverged = valid & ~np.isfinite(rollouts.states).all(axis=2)
+    if diverged.any():
+        rollout, step = np.argwhere(diverged)[0]
+        raise PilcoUserError(
+            f"the simulation diverged: the state of rollout {rollout} is not finite after "
+            f"{step} steps of {context.dt:g} s",
+            where=f"system ({context.task.system.kind})",
+            fix="check the system's parameters (and any --system change), or take a shorter dt",
+        )
 
 
 def rollout_record(context: LearningContext, rollouts: Rollouts, search: int) -> RolloutRecord:

@@ -111,6 +111,15 @@ Start = Annotated[
         "evaluation is from p(x0)).",
     ),
 ]
+SystemChanges = Annotated[
+    list[str] | None,
+    typer.Option(
+        "--system",
+        metavar="NAME=VALUE",
+        help="Test on the system with this physical parameter changed, e.g. m2=0.55 (model "
+        "mismatch: a robustness test; repeatable); printed, not stored.",
+    ),
+]
 AllSearches = Annotated[
     bool,
     typer.Option(

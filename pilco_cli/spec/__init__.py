@@ -6,7 +6,14 @@
 to time steps only by :mod:`pilco_cli.spec.units` (``Task.steps``).
 """
 
-from pilco_cli.spec.loading import dump_task, load_task, parse_task, task_from_data, updated_task
+from pilco_cli.spec.loading import (
+    dump_task,
+    load_task,
+    parse_task,
+    task_from_data,
+    task_on_changed_system,
+    updated_task,
+)
 from pilco_cli.spec.sections import (
     ControlSpec,
     CovarianceSpec,
@@ -57,5 +64,6 @@ __all__ = [
     "load_task",
     "parse_task",
     "task_from_data",
+    "task_on_changed_system",
     "updated_task",
 ]

@@ -78,6 +78,39 @@ def updated_task(task: Task, changes: Mapping[str, Any], source: str = "<updated
     return task_from_data(data, source)
 
 
+def task_on_changed_system(task: Task, changes: Mapping[str, float], where: str) -> Task:
+    """A validated copy of ``task`` whose simulated system has the physical parameters
+    ``changes`` (name -> value) instead of its own: a test of a policy under model mismatch.
+
+    Raises :class:`pilco_cli.errors.PilcoUserError` (at ``where``) for a system that runs outside
+    pilco (a socket, a Gymnasium environment), a name that is not one of the system's numeric
+    parameters, or a value outside its bounds.
+    """
+    kind = task.system.kind
+    if kind in ("socket", "gymnasium"):
+        raise PilcoUserError(
+            f"a {kind} system runs outside pilco, its parameters cannot be changed here",
+            where=where,
+            fix="change the system itself, or test a simulated task",
+        )
+    values = task.system.parameter_values()
+    numeric = [
+        name
+        for name, value in values.items()
+        if isinstance(value, int | float) and not isinstance(value, bool)
+    ]
+    prefix = "system.params." if kind == "python" else "system."
+    for name in changes:
+        if name not in numeric:
+            raise PilcoUserError(
+                f"'{name}' is not a physical parameter of the {kind}",
+                where=where,
+                fix=f"change one of {', '.join(numeric) or 'none'}",
+            )
+    changed = {prefix + name: float(value) for name, value in changes.items()}
+    return updated_task(task, changed, source=where)
+
+
 def _set_dotted(data: Any, keys: Sequence[str], value: Any) -> None:
     node = data
     for key in keys[:-1]:
