@@ -390,3 +390,13 @@ def test_ctrl_c_then_sigkill_of_the_driver_then_the_same_command_resumes(swept, 
         np.testing.assert_array_equal(ours[key], theirs[key], err_msg=key)
     with RunDirectory.open(resumed) as a, RunDirectory.open(uninterrupted) as b:
         assert a.evaluation().summary == b.evaluation().summary
+
+
+def test_runs_are_submitted_seed_by_seed() -> None:
+    """A sweep stopped early has run every variant on its first seeds, not one variant on all."""
+    from pilco_cli.sweep.execute import submission_order
+    from pilco_cli.sweep.manifest import RunEntry
+
+    planned = [RunEntry(v, s, f"{v}/seed-{s}") for v in ("a", "b") for s in (3, 0, 7)]
+    order = [(e.variant, e.seed) for e in submission_order(planned)]
+    assert order == [("a", 3), ("b", 3), ("a", 0), ("b", 0), ("a", 7), ("b", 7)]

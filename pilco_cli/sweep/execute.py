@@ -6,7 +6,9 @@
    (:mod:`pilco_cli.sweep.manifest`): the same command run again finds its sweep and goes on;
 2. starts Ray: ``ray.init()`` on a local cluster of this machine's usable CPUs, or joins the
    cluster at ``--address`` (then every node must see the sweep directory at the same path);
-3. submits every run that is not complete as a task with ``num_cpus = cpus_per_run``, in a fresh
+3. submits every run that is not complete, seed by seed (every variant of the first seed, then of
+   the next: a sweep stopped early has compared its variants on the same seeds), as a task with
+   ``num_cpus = cpus_per_run``, in a fresh
    worker process each (``max_calls=1``) whose thread variables are set for its share
    (:mod:`pilco_cli.sweep.worker` pins it to that many CPUs), never retried by Ray (a failure is
    reported, the others go on);
@@ -163,7 +165,9 @@ def run_sweep(
         (sweep_dir / folder).mkdir(parents=True, exist_ok=True)
     stop_path = sweep_dir / STOP_FILE
     stop_path.unlink(missing_ok=True)
-    todo = [e for e in manifest.runs if e.state != COMPLETE and e.variant in tasks]
+    todo = submission_order(
+        [e for e in manifest.runs if e.state != COMPLETE and e.variant in tasks]
+    )
     status_file = {e.key: sweep_dir / STATUS / f"{e.variant}--seed-{e.seed}.json" for e in todo}
     for entry in todo:
         if entry.state == RUNNING:  # its driver was killed: keep the training clock it reached
@@ -243,6 +247,13 @@ def run_sweep(
         return EXIT_INTERRUPTED
     _print_outcome(manifest, console, errors, command)
     return _exit_code(manifest)
+
+
+def submission_order(entries: list[RunEntry]) -> list[RunEntry]:
+    """``entries`` seed-major: by the seed's first appearance, variants in their order within a
+    seed (module docstring, item 3)."""
+    rank = {seed: index for index, seed in enumerate(dict.fromkeys(e.seed for e in entries))}
+    return sorted(entries, key=lambda entry: rank[entry.seed])
 
 
 def _keep_lost_training_time(entry: RunEntry, status: dict[str, Any] | None) -> None:
