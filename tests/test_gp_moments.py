@@ -217,6 +217,11 @@ def test_gradients_match_central_differences(model_variance):
         assert abs(analytic - numeric) <= 1e-6 * abs(numeric), (field, analytic, numeric)
 
     directional_check(1, None, jnp.asarray(rng.normal(size=3)))
+    # Differentiated with respect to mu and Sigma alone (the policy objective's case: the pair
+    # sums then skip the products that only the points' gradient needs), the same gradients.
+    only_input = jax.jit(jax.grad(objective, argnums=(1, 2)))(pred, mu, sigma)
+    for alone, together in zip(only_input, grads[1:], strict=True):
+        np.testing.assert_allclose(alone, together, rtol=1e-10, atol=1e-13)
     symmetric = rng.normal(size=(3, 3))
     directional_check(2, None, jnp.asarray(0.1 * (symmetric + symmetric.T)))
     for field in pred._fields:
