@@ -1,7 +1,7 @@
 """Diagnostic over every search of a run: is the model wrong, or is the optimiser stuck? (issue 32)
 
     python benchmarks/diagnose_run.py RUN_DIR [--rollouts 200] [--restarts 2] [--iterations N]
-        [--rich-data 300] [--searches 0 3 7] [--json]
+        [--rich-data 300] [--warm-exploration B] [--searches 0 3 7] [--json]
 
 For each stored policy search j (its policy, model and horizon T_j):
 
@@ -21,6 +21,10 @@ For each stored policy search j (its policy, model and horizon T_j):
   repeated on it from the stored policy and the same fresh starts, the best judged on the
   system: if it gets much better than both the stored policy and the fresh starts on the stored
   model, the search was limited by what the data said about that region, not by the optimiser.
+- **Exploration.** With ``--warm-exploration B``: the search j repeated from its warm start (the
+  policy of search j - 1) on the same model, with the exploration weight b of eq. (3.25) set to
+  B instead of the task's; its policy judged on the system. Says whether another b would have
+  avoided a collapse (a search that moved from a good policy to one the model was wrong about).
 
 Verdict per search, from the model figures: ``model`` when the mean per-step cost gap
 |V_pred - V_emp| / (T_j + 1) exceeds 0.05 or the largest gap at one step exceeds 0.2, else
@@ -66,6 +70,7 @@ def main() -> None:
     parser.add_argument("--restarts", type=int, default=0)
     parser.add_argument("--iterations", type=int, default=None)
     parser.add_argument("--rich-data", type=int, default=0, help="transitions added (0: none)")
+    parser.add_argument("--warm-exploration", type=float, default=None, metavar="B")
     parser.add_argument("--searches", type=int, nargs="*", default=None)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="one JSON object per search")
@@ -94,6 +99,8 @@ def main() -> None:
     learned = list(context.learned_indices)
     start_means, start_covs = context.search_start_components()
     exploration = float(context.task.cost.exploration)
+    warm_b = args.warm_exploration
+    policies = {int(r.summary.search): r.policy for r in records}
 
     def on_system(policy, horizon: int, seed: int):
         result = interact(
@@ -106,7 +113,7 @@ def main() -> None:
         _, cost = incurred_distance_and_cost(context, result)
         return result, cost
 
-    def search(policy, horizon: int, dynamics, noise):
+    def search(policy, horizon: int, dynamics, noise, exploration=exploration):
         return search_policy(
             context.setup,
             horizon,
@@ -125,6 +132,7 @@ def main() -> None:
             "search | n | T | V pred | V emp | max step gap | KL_T | verdict"
             + (" | best fresh objective (stored) | its V emp" if args.restarts else "")
             + (" | rich-data V emp" if args.rich_data else "")
+            + (f" | warm b = {args.warm_exploration:g}: V emp" if warm_b is not None else "")
         )
     for record in (r for r in records if int(r.summary.search) in indices):
         j, began = int(record.summary.search), time.perf_counter()
@@ -194,6 +202,14 @@ def main() -> None:
             )
             _, rich_cost = on_system(rich_result.policy, horizon, args.seed)
             row.update(rich_n=len(inputs), rich_V_empirical=float(rich_cost.sum(1).mean()))
+        if warm_b is not None and j - 1 in policies:
+            warm = search(policies[j - 1], horizon, dynamics, noise, exploration=warm_b)
+            _, warm_cost = on_system(warm.policy, horizon, args.seed)
+            row.update(
+                warm_exploration=warm_b,
+                warm_objective=float(warm.objective),
+                warm_V_empirical=float(warm_cost.sum(1).mean()),
+            )
         row["verdict"], row["seconds"] = verdict, time.perf_counter() - began
         if args.json:
             print(json.dumps(row), flush=True)
@@ -209,6 +225,8 @@ def main() -> None:
             )
         if args.rich_data:
             line += f" | {row['rich_V_empirical']:.2f} (n {row['rich_n']})"
+        if warm_b is not None:
+            line += f" | {row.get('warm_V_empirical', math.nan):.2f}"
         print(line, flush=True)
 
 

@@ -56,3 +56,26 @@ def test_one_row_per_search_with_its_own_prediction(
         assert np.isfinite(row["best_fresh_objective"]) and row["rich_n"] > summary.n
         assert 0.0 <= row["V_empirical"] <= row["horizon"] + 1  # costs lie in [0, 1]
         assert row["verdict"].startswith("model")
+
+
+def test_the_warm_replay_with_the_tasks_own_b_is_the_stored_search(
+    cheap_trained_run, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """--warm-exploration b: search j again from search j-1's policy on the same model. With the
+    task's own b it is the stored search wherever the warm start won it."""
+    run_dir = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
+    from pilco_cli.context import run_context
+
+    with RunDirectory.open(run_dir) as run:
+        summaries = run.search_summaries()
+        b = float(run_context(run).task.cost.exploration)
+    arguments = ["--rollouts", "5", "--warm-exploration", str(b), "--json"]
+    monkeypatch.setattr(sys, "argv", ["diagnose_run.py", str(run_dir), *arguments])
+    _tool().main()
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert "warm_objective" not in rows[0]  # search 0 has no earlier policy
+    replayed = [(row, s) for row, s in zip(rows[1:], summaries[1:], strict=True) if s.winner == 0]
+    assert replayed, "no later search of the cheap run was won by its warm start"
+    for row, summary in replayed:
+        assert row["warm_objective"] == pytest.approx(float(summary.objective), rel=1e-9)
+        assert np.isfinite(row["warm_V_empirical"])
