@@ -336,6 +336,12 @@ def event_line(kind: str, data: dict[str, Any]) -> str | None:
             f"{search}: policy search iteration {data['iteration']}, "
             f"objective {data['objective']:.4f}"
         )
+    if kind == "search_done" and data.get("held"):
+        return (
+            f"{search}: policy held for the stopping rule's count (no optimisation), predicted "
+            f"V {data['predicted_V']:.3f}, A_T {data['final_cost_mean']:.3f} ± "
+            f"{data['final_cost_std']:.3f}; applying the policy"
+        )
     if kind == "search_done":
         return (
             f"{search}: policy search done in {data['policy_search_seconds']:.1f} s, "

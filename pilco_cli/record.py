@@ -230,6 +230,9 @@ class SearchSummary(NamedTuple):
     # continuations existed has none: 0, p(x_0) itself.
     stage: int = 0
     next_stage: int = 0
+    # The search kept the previous policy without optimising (``stopping.hold_policy``); a run
+    # written before holds existed has none.
+    held: bool = False
 
     @classmethod
     def from_tree(cls, tree: dict) -> SearchSummary:

@@ -28,17 +28,15 @@ SEARCHES = 6
 
 
 def _balance_task(path: Path, **changes) -> Path:
-    return _cheap_task(
-        path,
-        searches=SEARCHES,
-        initial_state={"mean": [0, 0, 0, math.pi], "covariance": {"diagonal": [1e-4] * 4}},
-        horizon={"initial": 1.5, "max": 1.5},
-        policy={"kind": "linear"},
-        random_rollouts={"count": 2, "duration": 1.5},
-        optimizer={"gp_iterations": 30, "policy_iterations": 20, "policy_restarts": 0},
-        stopping={"successful_trials": 2},
-        **changes,
-    )
+    settings = {
+        "initial_state": {"mean": [0, 0, 0, math.pi], "covariance": {"diagonal": [1e-4] * 4}},
+        "horizon": {"initial": 1.5, "max": 1.5},
+        "policy": {"kind": "linear"},
+        "random_rollouts": {"count": 2, "duration": 1.5},
+        "optimizer": {"gp_iterations": 30, "policy_iterations": 20, "policy_restarts": 0},
+        "stopping": {"successful_trials": 2},
+    }
+    return _cheap_task(path, searches=SEARCHES, **{**settings, **changes})
 
 
 @pytest.fixture(scope="module")
@@ -158,3 +156,61 @@ def test_the_offline_tool_reads_the_stop_and_its_success_off_a_finished_run(
     assert two["stops_after_search"] == searches - 1 and three["stops_after_search"] is None
     assert two["interaction_s"] == three["interaction_s"] == total
     assert two["success"] == float(curve.success_rate[-1]) == three["final_success"]
+
+
+@pytest.fixture(scope="module")
+def held(tmp_path_factory) -> tuple[Path, str]:
+    """(run directory, training log) of the balance task with ``successful_trials: 3`` and
+    ``hold_policy``."""
+    base = tmp_path_factory.mktemp("held")
+    task = _balance_task(base / "task.yaml", stopping={"successful_trials": 3, "hold_policy": True})
+    log = io.StringIO()
+    with contextlib.redirect_stdout(log):
+        assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
+    (base / "run" / "run.lock").unlink(missing_ok=True)
+    return base / "run", log.getvalue()
+
+
+def test_a_held_policy_is_tested_by_the_trials_that_end_the_run(held) -> None:
+    """After the first search that counts, the searches keep its policy (fit and predict, no
+    optimisation) until three of its trials have succeeded: then the run stops."""
+    import jax
+    import numpy as np
+
+    from pilco_cli.learn.stopping import holds_policy
+
+    run_dir, log = held
+    assert log.count("policy held for the stopping rule's count (no optimisation)") == 2
+    with RunDirectory.open(run_dir) as run:
+        context = run_context(run)
+        records, rollouts = run.searches(), run.rollouts()
+    summaries = [r.summary for r in records]
+    last = len(summaries) - 1
+    assert stopping_search(context, summaries, rollouts) == last < SEARCHES - 1
+    first = last - 2  # the search that began the count of three
+    assert not summaries[first].held and [s.held for s in summaries[first + 1 :]] == [True, True]
+    for record in records[first + 1 :]:
+        assert record.summary.iterations == 0 and record.summary.restarts == 0
+        same = jax.tree_util.tree_map(np.array_equal, record.policy, records[first].policy)
+        assert all(jax.tree_util.tree_leaves(same))
+        assert predicts_success(context.task, record.summary)  # refit and predicted again
+    # The hold follows the count: none before the first search that counts, none once a trial
+    # of the held policy fails (an aborted one here).
+    assert not holds_policy(context, summaries[:first], rollouts)
+    assert holds_policy(context, summaries[: first + 1], rollouts)
+    index = next(i for i, r in enumerate(rollouts) if r.policy_search == first + 1)
+    failed = [*rollouts[:index], rollouts[index]._replace(aborted=True), *rollouts[index + 1 :]]
+    assert not holds_policy(context, summaries[: first + 2], failed)
+    off = dataclasses.replace(
+        context, task=updated_task(context.task, {"stopping.hold_policy": False})
+    )
+    assert not holds_policy(off, summaries[: first + 1], rollouts)
+
+
+def test_a_hold_without_the_rule_is_refused(tmp_path: Path, capsys) -> None:
+    task = _balance_task(
+        tmp_path / "task.yaml", stopping={"successful_trials": None, "hold_policy": True}
+    )
+    assert main(["validate", str(task)]) == EXIT_BAD_INPUT
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "stopping.hold_policy" in err[0], err

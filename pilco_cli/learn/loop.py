@@ -32,8 +32,9 @@ from pilco_cli.interaction import (
 )
 from pilco_cli.learn.data import training_set
 from pilco_cli.learn.policy_search import SearchResult, search_policy
-from pilco_cli.learn.stopping import stopping_search
+from pilco_cli.learn.stopping import holds_policy, stopping_search
 from pilco_cli.pegasus import draw_scenarios, target_noise_variance
+from pilco_cli.propagate import objective_from_prediction
 from pilco_cli.record import (
     OptimizerTrace,
     Prediction,
@@ -141,9 +142,10 @@ def train(
                 },
             )
             break
-        restarts = restarts_for_next_search(summaries, task)
+        hold = holds_policy(context, summaries, run.rollouts())
+        restarts = 0 if hold else restarts_for_next_search(summaries, task)
         stage_context = context.at_stage(warm.stage)
-        record, model = _one_search(stage_context, run, search, warm, restarts, on_event)
+        record, model = _one_search(stage_context, run, search, warm, restarts, on_event, hold)
         warm = WarmStart(
             record.policy,
             record.summary.next_horizon,
@@ -204,8 +206,12 @@ def _one_search(
     warm: WarmStart,
     restarts: int,
     on_event: Event,
+    hold: bool = False,
 ) -> tuple[SearchRecord, Any]:
     """Algorithm 2, lines 5-9 for search ``search``: fit, search, predict, grow T; store it all.
+    With ``hold`` (:func:`pilco_cli.learn.stopping.holds_policy`) the search keeps the warm
+    start's policy: fit and predict, no optimisation; its objective is the single-Gaussian
+    prediction's V (3.25).
 
     Returns the stored record and the fitted dynamics model.
     """
@@ -222,11 +228,18 @@ def _one_search(
     on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
 
     dynamics, noise = context.propagation_model(model)
-    pegasus = _pegasus_inputs(context, search, warm.horizon, model)
-    result = _search_policy(context, search, warm, restarts, dynamics, noise, on_event, pegasus)
-    began = time.perf_counter()
-    prediction = Prediction.of(context.predict(warm.horizon, result.policy, dynamics, noise))
-    predict_seconds = time.perf_counter() - began
+    if hold:
+        began = time.perf_counter()
+        predicted = context.predict(warm.horizon, warm.policy, dynamics, noise)
+        prediction = Prediction.of(predicted)
+        predict_seconds = time.perf_counter() - began
+        result = _held(warm.policy, float(objective_from_prediction(predicted, _b(context))))
+    else:
+        pegasus = _pegasus_inputs(context, search, warm.horizon, model)
+        result = _search_policy(context, search, warm, restarts, dynamics, noise, on_event, pegasus)
+        began = time.perf_counter()
+        prediction = Prediction.of(context.predict(warm.horizon, result.policy, dynamics, noise))
+        predict_seconds = time.perf_counter() - began
 
     summary = SearchSummary(
         search=search,
@@ -249,6 +262,7 @@ def _one_search(
         recovered=result.recovered,
         restarts=restarts,
         winner=result.winner,
+        held=hold,
     )
     record = SearchRecord(
         summary=summary,
@@ -260,6 +274,27 @@ def _one_search(
     run.write_search(record)
     on_event("search_done", summary._asdict())
     return record, model
+
+
+def _b(context: LearningContext) -> float:
+    return float(context.task.cost.exploration)
+
+
+def _held(policy: Any, objective: float) -> SearchResult:
+    """The outcome of a search that keeps ``policy`` (no optimisation)."""
+    return SearchResult(
+        policy=policy,
+        objective=objective,
+        initial_objective=objective,
+        trace=np.zeros(0),
+        iterations=0,
+        evaluations=0,
+        restart_objectives=np.asarray([objective]),
+        winner=0,
+        recovered="",
+        message="held: the stopping rule counts this policy's trials",
+        seconds=0.0,
+    )
 
 
 def _fit_dynamics(

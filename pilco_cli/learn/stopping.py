@@ -17,6 +17,10 @@ states, never test rollouts.
   (:func:`pilco_cli.interaction.rollouts_succeeded`, the test rollouts' definition, applied to
   the measured state). The rule is a pure function of what the run stores, so a resumed run stops
   where an uninterrupted one does.
+- With ``stopping.hold_policy`` (:func:`holds_policy`), the searches after the first one that
+  counts keep its policy (refit and predict, no optimisation) while the count goes on: the k
+  trials then test one policy from k start states. Without it each counted search has its own
+  policy, and a search can trade a policy that works for one the model is wrong about.
 """
 
 from __future__ import annotations
@@ -69,9 +73,34 @@ def stopping_search(
     needed = context.task.stopping.successful_trials
     if needed is None:
         return None
+    for summary, streak in zip(summaries, _streaks(context, summaries, rollouts), strict=True):
+        if streak >= needed:
+            return int(summary.search)
+    return None
+
+
+def holds_policy(
+    context: LearningContext,
+    summaries: Sequence[SearchSummary],
+    rollouts: Sequence[RolloutRecord],
+) -> bool:
+    """Whether the next search keeps the last search's policy (``stopping.hold_policy``): the
+    last search counts toward the rule, whose count is not complete."""
+    if not context.task.stopping.hold_policy or not summaries:
+        return False
+    return _streaks(context, summaries, rollouts)[-1] >= 1
+
+
+def _streaks(
+    context: LearningContext,
+    summaries: Sequence[SearchSummary],
+    rollouts: Sequence[RolloutRecord],
+) -> list[int]:
+    """Per search: how many searches in a row up to it ran at the maximum horizon from the last
+    start distribution, predicted success there and had a successful trial."""
     last_stage = len(context.task.initial_state.stages()) - 1
     trials = {r.policy_search: r for r in rollouts if r.kind == "policy"}
-    streak = 0
+    streaks, streak = [], 0
     for summary in summaries:
         trial = trials.get(int(summary.search))
         good = (
@@ -82,6 +111,5 @@ def stopping_search(
             and trial_succeeded(context, trial)
         )
         streak = streak + 1 if good else 0
-        if streak >= needed:
-            return int(summary.search)
-    return None
+        streaks.append(streak)
+    return streaks

@@ -397,6 +397,14 @@ class StoppingSpec(SpecModel):
         "policy_searches is then the upper bound. Needs evaluation.success_distance or an "
         "evaluation.abort. null: every policy search runs.",
     )
+    hold_policy: bool = spec_field(
+        False,
+        description="While the rule counts successful trials, keep the policy that began the "
+        "count: the searches after it refit the model and predict, but do not optimise, so "
+        "that the k trials test one policy (k starts from p(x_0)) and a policy that works is "
+        "not traded for one the model is wrong about. A failed trial ends the count and the "
+        "next search optimises again. Needs successful_trials.",
+    )
 
 
 class EvaluationSpec(SpecModel):

@@ -225,6 +225,12 @@ class Task(SpecModel):
                     f"{action.limit:g} {action.unit}",
                     f"use at most {action.limit:g}",
                 )
+        if self.stopping.hold_policy and self.stopping.successful_trials is None:
+            raise FieldError(
+                "stopping.hold_policy",
+                "holds a policy while the stopping rule counts its trials, and the rule is off",
+                "set stopping.successful_trials, or stopping.hold_policy: false",
+            )
         if self.stopping.successful_trials is not None and not self.evaluation.defines_success:
             raise FieldError(
                 "stopping.successful_trials",
