@@ -39,17 +39,20 @@ def _balance_task(path: Path, **changes) -> Path:
     return _cheap_task(path, searches=SEARCHES, **{**settings, **changes})
 
 
-@pytest.fixture(scope="module")
-def stopped(tmp_path_factory) -> tuple[Path, str]:
-    """(run directory, the training log on stdout) of the balance task with
-    ``successful_trials: 2``."""
-    base = tmp_path_factory.mktemp("stopping")
-    task = _balance_task(base / "task.yaml")
+def _trained(base: Path, task: Path) -> tuple[Path, str]:
+    """(run directory, the training log on stdout) of ``task`` trained under ``base``."""
     log = io.StringIO()
     with contextlib.redirect_stdout(log):
         assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
     (base / "run" / "run.lock").unlink(missing_ok=True)
     return base / "run", log.getvalue()
+
+
+@pytest.fixture(scope="module")
+def stopped(tmp_path_factory) -> tuple[Path, str]:
+    """(run directory, training log) of the balance task with ``successful_trials: 2``."""
+    base = tmp_path_factory.mktemp("stopping")
+    return _trained(base, _balance_task(base / "task.yaml"))
 
 
 def test_the_run_stops_once_two_searches_in_a_row_are_learned(stopped) -> None:
@@ -164,11 +167,7 @@ def held(tmp_path_factory) -> tuple[Path, str]:
     ``hold_policy``."""
     base = tmp_path_factory.mktemp("held")
     task = _balance_task(base / "task.yaml", stopping={"successful_trials": 3, "hold_policy": True})
-    log = io.StringIO()
-    with contextlib.redirect_stdout(log):
-        assert main(["train", str(task), "--run-dir", str(base / "run")]) == 0
-    (base / "run" / "run.lock").unlink(missing_ok=True)
-    return base / "run", log.getvalue()
+    return _trained(base, task)
 
 
 def test_a_held_policy_is_tested_by_the_trials_that_end_the_run(held) -> None:

@@ -131,7 +131,8 @@ def train(
             _apply_policy(trial_context, run, warm.policy, len(done) - 1, warm.horizon, on_event)
 
     for search in range(len(done), task.policy_searches):
-        stopped = stopping_search(context, summaries, run.rollouts())
+        rollouts = run.rollouts()
+        stopped = stopping_search(context, summaries, rollouts)
         if stopped is not None:
             on_event(
                 "stopped",
@@ -142,7 +143,7 @@ def train(
                 },
             )
             break
-        hold = holds_policy(context, summaries, run.rollouts())
+        hold = holds_policy(context, summaries, rollouts)
         restarts = 0 if hold else restarts_for_next_search(summaries, task)
         stage_context = context.at_stage(warm.stage)
         record, model = _one_search(stage_context, run, search, warm, restarts, on_event, hold)
@@ -228,18 +229,18 @@ def _one_search(
     on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
 
     dynamics, noise = context.propagation_model(model)
-    if hold:
-        began = time.perf_counter()
-        predicted = context.predict(warm.horizon, warm.policy, dynamics, noise)
-        prediction = Prediction.of(predicted)
-        predict_seconds = time.perf_counter() - began
-        result = _held(warm.policy, float(objective_from_prediction(predicted, _b(context))))
-    else:
+    result = None
+    if not hold:
         pegasus = _pegasus_inputs(context, search, warm.horizon, model)
         result = _search_policy(context, search, warm, restarts, dynamics, noise, on_event, pegasus)
-        began = time.perf_counter()
-        prediction = Prediction.of(context.predict(warm.horizon, result.policy, dynamics, noise))
-        predict_seconds = time.perf_counter() - began
+    policy = warm.policy if result is None else result.policy
+    began = time.perf_counter()
+    predicted = context.predict(warm.horizon, policy, dynamics, noise)
+    prediction = Prediction.of(predicted)
+    predict_seconds = time.perf_counter() - began
+    if result is None:
+        exploration = float(context.task.cost.exploration)
+        result = _held(policy, float(objective_from_prediction(predicted, exploration)))
 
     summary = SearchSummary(
         search=search,
@@ -274,10 +275,6 @@ def _one_search(
     run.write_search(record)
     on_event("search_done", summary._asdict())
     return record, model
-
-
-def _b(context: LearningContext) -> float:
-    return float(context.task.cost.exploration)
 
 
 def _held(policy: Any, objective: float) -> SearchResult:
