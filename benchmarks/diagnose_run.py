@@ -97,7 +97,6 @@ def main() -> None:
         parser.error(f"--searches: {unknown} are not stored searches of the run")
     iterations = args.iterations or context.task.optimizer.policy_iterations
     learned = list(context.learned_indices)
-    start_means, start_covs = context.search_start_components()
     exploration = float(context.task.cost.exploration)
     warm_b = args.warm_exploration
     policies = {int(r.summary.search): r.policy for r in records}
@@ -113,7 +112,8 @@ def main() -> None:
         _, cost = incurred_distance_and_cost(context, result)
         return result, cost
 
-    def search(policy, horizon: int, dynamics, noise, exploration=exploration):
+    def search(policy, horizon: int, dynamics, noise, spread: bool, exploration=exploration):
+        start_means, start_covs = context.search_start_components(spread)
         return search_policy(
             context.setup,
             horizon,
@@ -137,6 +137,7 @@ def main() -> None:
     for record in (r for r in records if int(r.summary.search) in indices):
         j, began = int(record.summary.search), time.perf_counter()
         horizon = int(record.summary.horizon)
+        spread = bool(record.summary.spread)
         model = record.model.build()
         dynamics, noise = context.propagation_model(model)
         prediction = context.predict(horizon, record.policy, dynamics, noise)
@@ -170,7 +171,7 @@ def main() -> None:
         rng = np.random.default_rng([args.seed, j])  # the same fresh starts, whatever --searches
         starts = [context.initial_policy(rng) for _ in range(args.restarts)]
         if args.restarts:
-            fresh = [search(start, horizon, dynamics, noise) for start in starts]
+            fresh = [search(start, horizon, dynamics, noise, spread) for start in starts]
             best = min(fresh, key=lambda r: r.objective)
             _, best_cost = on_system(best.policy, horizon, args.seed)
             stored = float(record.summary.objective)
@@ -197,13 +198,13 @@ def main() -> None:
             rich = gp.build_model(inputs, targets, record.model.hyperparameters)
             rich_model = context.propagation_model(rich)
             rich_result = min(
-                (search(start, horizon, *rich_model) for start in [record.policy, *starts]),
+                (search(start, horizon, *rich_model, spread) for start in [record.policy, *starts]),
                 key=lambda r: r.objective,
             )
             _, rich_cost = on_system(rich_result.policy, horizon, args.seed)
             row.update(rich_n=len(inputs), rich_V_empirical=float(rich_cost.sum(1).mean()))
         if warm_b is not None and j - 1 in policies:
-            warm = search(policies[j - 1], horizon, dynamics, noise, exploration=warm_b)
+            warm = search(policies[j - 1], horizon, dynamics, noise, spread, exploration=warm_b)
             _, warm_cost = on_system(warm.policy, horizon, args.seed)
             row.update(
                 warm_exploration=warm_b,

@@ -66,7 +66,7 @@ def main() -> None:
     horizon = int(record.summary.horizon)
     model = record.model.build()
     dynamics, noise = context.propagation_model(model)
-    start_means, start_covs = context.search_start_components()
+    start_means, start_covs = context.search_start_components(bool(record.summary.spread))
     exploration = float(context.task.cost.exploration)
     stored = float(record.summary.objective)
     print(

@@ -139,15 +139,16 @@ class LearningContext:
         """
         return self._split_start(self.initial_cov)
 
-    @property
-    def search_initial_cov(self) -> np.ndarray:
+    def search_initial_cov(self, widened: bool = True) -> np.ndarray:
         """The covariance of p(s_0) as the policy search's objective sees it: its standard
-        deviations scaled by ``optimizer.start_spread``."""
-        return float(self.task.optimizer.start_spread) ** 2 * self.initial_cov
+        deviations scaled by ``optimizer.start_spread`` (``widened``; False: p(s_0) itself,
+        before ``optimizer.start_spread_from: predicted_success`` is met)."""
+        factor = float(self.task.optimizer.start_spread) if widened else 1.0
+        return factor**2 * self.initial_cov
 
-    def search_start_components(self) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`start_components` of the policy search's p(s_0) (:attr:`search_initial_cov`)."""
-        return self._split_start(self.search_initial_cov)
+    def search_start_components(self, widened: bool = True) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`start_components` of the policy search's p(s_0) (:meth:`search_initial_cov`)."""
+        return self._split_start(self.search_initial_cov(widened))
 
     def _split_start(self, cov: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         from pilco_cli.propagate import split_gaussian

@@ -336,6 +336,12 @@ def event_line(kind: str, data: dict[str, Any]) -> str | None:
             f"{search}: policy search iteration {data['iteration']}, "
             f"objective {data['objective']:.4f}"
         )
+    if kind == "start_spread":
+        return (
+            f"{search}: success predicted at the maximum horizon on p(x_0) (A_T "
+            f"{data['final_cost_mean']:.3f}); continuing from this policy with the start spread "
+            f"{data['start_spread']:g} (every later search uses it)"
+        )
     if kind == "search_done" and data.get("held"):
         return (
             f"{search}: policy held for the stopping rule's count (no optimisation), predicted "

@@ -233,6 +233,10 @@ class SearchSummary(NamedTuple):
     # The search kept the previous policy without optimising (``stopping.hold_policy``); a run
     # written before holds existed has none.
     held: bool = False
+    # The search's policy was last optimised on p(x_0) widened by optimizer.start_spread (False:
+    # before optimizer.start_spread_from: predicted_success was met); a run written before this
+    # field has the spread in every search.
+    spread: bool = True
 
     @classmethod
     def from_tree(cls, tree: dict) -> SearchSummary:

@@ -177,3 +177,77 @@ def test_mixture_prediction_combines_the_components_by_their_moments() -> None:
     costs = np.asarray(point_cost(jnp.asarray(samples)))
     np.testing.assert_allclose(float(mixture.cost_mean[0]), costs.mean(), rtol=0.01)
     np.testing.assert_allclose(float(mixture.cost_var[0]), costs.var(), rtol=0.03)
+
+
+def test_the_spread_from_predicted_success_first_finds_then_widens(tmp_path: Path, monkeypatch):
+    """optimizer.start_spread_from: predicted_success. The searches optimise on p(x_0) itself
+    until a policy predicts success at the maximum horizon; that search then continues from that
+    policy on the widened start, and every later search optimises on the widened start only."""
+    from test_stopping import _balance_task, _trained
+
+    import pilco_cli.learn.loop as loop
+    from pilco_cli.context import run_context
+    from pilco_cli.store import RunDirectory
+
+    calls = []
+
+    def recording(*args, **kwargs):
+        result = search_policy(*args, **kwargs)
+        calls.append((np.asarray(args[7]), args[3], result))
+        return result
+
+    monkeypatch.setattr(loop, "search_policy", recording)
+    task = _balance_task(
+        tmp_path / "task.yaml",
+        optimizer={
+            "gp_iterations": 30,
+            "policy_iterations": 20,
+            "policy_restarts": 0,
+            "start_spread": 2.0,
+            "start_spread_from": "predicted_success",
+        },
+        horizon={"initial": 0.8, "max": 1.5},
+        stopping={"successful_trials": 3},
+    )
+    run_dir, log = _trained(tmp_path, task)
+    run = RunDirectory.open(run_dir)
+    context, records = run_context(run), run.searches()
+    plain = context.search_start_components(widened=False)[1]
+    wide = context.search_start_components()[1]
+    np.testing.assert_allclose(wide, 4.0 * plain)
+    # Search 0 runs at 0.8 s, below the maximum horizon: p(x_0) only, whatever it predicts.
+    assert records[0].summary.horizon < context.max_horizon
+    assert not records[0].summary.spread and not loop.WarmStart.after(records[0]).spread
+    switched = next(j for j, r in enumerate(records) if r.summary.spread)
+    assert records[switched].summary.horizon == context.max_horizon
+    assert all(not r.summary.spread for r in records[:switched])
+    assert all(r.summary.spread for r in records[switched:])
+    assert len(calls) == len(records) + 1  # one search optimised twice
+    for seen, _, _ in calls[:switched]:
+        np.testing.assert_array_equal(seen, plain)
+    # The switching search: p(x_0), then the widened start from the policy the first
+    # optimisation found; its stored trace and counts cover both.
+    first, second = calls[switched], calls[switched + 1]
+    np.testing.assert_array_equal(first[0], plain)
+    np.testing.assert_array_equal(second[0], wide)
+    assert second[1] is first[2].policy
+    summary = records[switched].summary
+    assert summary.iterations == first[2].iterations + second[2].iterations
+    assert len(records[switched].optimizer.objective) == len(first[2].trace) + len(second[2].trace)
+    assert summary.objective == second[2].objective
+    # Every later search: one optimisation, on the widened start.
+    for seen, _, _ in calls[switched + 2 :]:
+        np.testing.assert_array_equal(seen, wide)
+    assert f"search {switched}: success predicted at the maximum horizon on p(x_0)" in log
+    assert "continuing from this policy with the start spread 2" in log
+    run.close()
+
+
+def test_the_spread_from_predicted_success_needs_a_spread(tmp_path: Path) -> None:
+    task = load_task(ROOT / "tasks" / "cartpole.yaml")
+    data = task.model_dump(mode="json")
+    data["optimizer"]["start_spread_from"] = "predicted_success"
+    with pytest.raises(Exception, match=r"optimizer\.start_spread_from"):
+        task_from_data(data)
+    data["optimizer"]["start_spread"] = 1.5
+    assert task_from_data(data).optimizer.start_spread_from == "predicted_success"

@@ -32,7 +32,7 @@ from pilco_cli.interaction import (
 )
 from pilco_cli.learn.data import training_set
 from pilco_cli.learn.policy_search import SearchResult, search_policy
-from pilco_cli.learn.stopping import holds_policy, stopping_search
+from pilco_cli.learn.stopping import holds_policy, prediction_succeeds, stopping_search
 from pilco_cli.pegasus import draw_scenarios, target_noise_variance
 from pilco_cli.propagate import objective_from_prediction
 from pilco_cli.record import (
@@ -61,10 +61,12 @@ class WarmStart(NamedTuple):
     hyperparameters: Any  # of the previous dynamics GP, or None
     inducing_inputs: np.ndarray | None  # of the previous sparse GP, or None
     stage: int = 0  # the start distribution (LearningContext.at_stage) of the next search
+    spread: bool = True  # whether the next search optimises on p(x_0) widened by start_spread
 
     @classmethod
     def initial(cls, context: LearningContext) -> WarmStart:
-        return cls(context.initial_policy(), context.initial_horizon, None, None, 0)
+        spread = context.task.optimizer.start_spread_from == "first_search"
+        return cls(context.initial_policy(), context.initial_horizon, None, None, 0, spread)
 
     @classmethod
     def after(cls, search: SearchRecord) -> WarmStart:
@@ -75,6 +77,7 @@ class WarmStart(NamedTuple):
             model.hyperparameters,
             model.inducing_inputs,
             int(search.summary.next_stage),
+            bool(search.summary.spread),
         )
 
 
@@ -153,6 +156,7 @@ def train(
             model.hyperparameters,
             model.inducing_inputs,
             record.summary.next_stage,
+            record.summary.spread,
         )
         summaries.append(record.summary)
         _apply_policy(stage_context, run, warm.policy, search, warm.horizon, on_event)
@@ -212,7 +216,9 @@ def _one_search(
     """Algorithm 2, lines 5-9 for search ``search``: fit, search, predict, grow T; store it all.
     With ``hold`` (:func:`pilco_cli.learn.stopping.holds_policy`) the search keeps the warm
     start's policy: fit and predict, no optimisation; its objective is the single-Gaussian
-    prediction's V (3.25).
+    prediction's V (3.25). Before ``optimizer.start_spread_from: predicted_success`` is met, the
+    search optimises on p(x_0) itself, and once its policy predicts success at the maximum
+    horizon it continues from that policy with the spread (:func:`_continued`).
 
     Returns the stored record and the fitted dynamics model.
     """
@@ -229,13 +235,41 @@ def _one_search(
     on_event("gp_fit", {"search": search, "seconds": fit_seconds, "n": len(inputs)})
 
     dynamics, noise = context.propagation_model(model)
-    result = None
+    result, spread = None, warm.spread
     if not hold:
-        pegasus = _pegasus_inputs(context, search, warm.horizon, model)
-        result = _search_policy(context, search, warm, restarts, dynamics, noise, on_event, pegasus)
+        pegasus = _pegasus_inputs(context, search, warm.horizon, model, spread)
+        result = _search_policy(
+            context, search, warm, restarts, dynamics, noise, on_event, pegasus, spread
+        )
     policy = warm.policy if result is None else result.policy
     began = time.perf_counter()
     predicted = context.predict(warm.horizon, policy, dynamics, noise)
+    if result is not None and not spread and _spread_due(context, warm.horizon, predicted):
+        on_event(
+            "start_spread",
+            {
+                "search": search,
+                "final_cost_mean": float(predicted.cost_mean[-1]),
+                "start_spread": float(context.task.optimizer.start_spread),
+            },
+        )
+        spread = True
+        pegasus = _pegasus_inputs(context, search, warm.horizon, model, spread)
+        widened = _search_policy(
+            context,
+            search,
+            warm._replace(policy=policy),
+            0,
+            dynamics,
+            noise,
+            on_event,
+            pegasus,
+            spread,
+        )
+        result = _continued(result, widened)
+        policy = result.policy
+        began = time.perf_counter()
+        predicted = context.predict(warm.horizon, policy, dynamics, noise)
     prediction = Prediction.of(predicted)
     predict_seconds = time.perf_counter() - began
     if result is None:
@@ -264,6 +298,7 @@ def _one_search(
         restarts=restarts,
         winner=result.winner,
         held=hold,
+        spread=spread,
     )
     record = SearchRecord(
         summary=summary,
@@ -291,6 +326,36 @@ def _held(policy: Any, objective: float) -> SearchResult:
         recovered="",
         message="held: the stopping rule counts this policy's trials",
         seconds=0.0,
+    )
+
+
+def _spread_due(context: LearningContext, horizon: int, predicted: Any) -> bool:
+    """Whether a search's policy, optimised on p(x_0) itself, switches the start spread on: its
+    prediction succeeds (:func:`pilco_cli.learn.stopping.prediction_succeeds`) at the maximum
+    horizon."""
+    final_std = float(np.sqrt(max(float(predicted.cost_var[-1]), 0.0)))
+    return horizon == context.max_horizon and prediction_succeeds(
+        context.task, float(predicted.cost_mean[-1]), final_std
+    )
+
+
+def _continued(first: SearchResult, widened: SearchResult) -> SearchResult:
+    """One search's outcome from its optimisation on p(x_0) followed by the optimisation on the
+    widened start from the policy found: the second's policy and objective (V on the widened
+    start), both traces one after the other, their iterations, evaluations and time added."""
+    return SearchResult(
+        policy=widened.policy,
+        objective=widened.objective,
+        initial_objective=first.initial_objective,
+        trace=np.concatenate([np.asarray(first.trace), np.asarray(widened.trace)]),
+        iterations=first.iterations + widened.iterations,
+        evaluations=first.evaluations + widened.evaluations,
+        restart_objectives=first.restart_objectives,
+        winner=first.winner,
+        recovered=" ".join(text for text in (first.recovered, widened.recovered) if text),
+        message=f"{widened.message} (continued on the widened start after {first.iterations} "
+        "iterations on p(x_0))",
+        seconds=first.seconds + widened.seconds,
     )
 
 
@@ -334,10 +399,12 @@ def _search_policy(
     noise: np.ndarray,
     on_event: Event,
     pegasus: dict[str, Any],
+    spread: bool,
 ) -> SearchResult:
     """Algorithm 2, lines 6-8: minimise V (3.25) over the policy parameters from the warm start
     and ``restarts`` fresh initial policies, under the fitted dynamics; ``pegasus``: the
-    scenarios and noise variance of :func:`_pegasus_inputs` (empty: moment matching)."""
+    scenarios and noise variance of :func:`_pegasus_inputs` (empty: moment matching); on
+    p(x_0) widened by ``optimizer.start_spread`` where ``spread``."""
     task = context.task
 
     def progress(iteration: int, value: float) -> None:
@@ -345,7 +412,7 @@ def _search_policy(
 
     restarts_rng = stream_rng(context.seed, Stream.POLICY_RESTARTS, search)
     restart_policies = tuple(context.initial_policy(restarts_rng) for _ in range(restarts))
-    start_means, start_covs = context.search_start_components()
+    start_means, start_covs = context.search_start_components(spread)
     return search_policy(
         context.setup,
         warm.horizon,
@@ -364,10 +431,13 @@ def _search_policy(
     )
 
 
-def _pegasus_inputs(context: LearningContext, search: int, horizon: int, model) -> dict[str, Any]:
+def _pegasus_inputs(
+    context: LearningContext, search: int, horizon: int, model, spread: bool
+) -> dict[str, Any]:
     """What the PEGASUS objective of search ``search`` needs (Algorithm 4), when the task's
     ``propagation.method`` is ``pegasus``: its scenarios over ``horizon`` steps, drawn from p(s_0)
-    (the single Gaussian, widened by ``optimizer.start_spread``: ``optimizer.start_split`` is
+    (the single Gaussian, widened by ``optimizer.start_spread`` where ``spread``:
+    ``optimizer.start_split`` is
     moment matching's) with the run's
     scenario stream of this search, the same for every iteration and restart of the search; and
     the GP's noise variance of its targets. Empty for moment matching."""
@@ -377,7 +447,7 @@ def _pegasus_inputs(context: LearningContext, search: int, horizon: int, model) 
     scenarios = draw_scenarios(
         stream_rng(context.seed, Stream.PEGASUS_SCENARIOS, search),
         context.initial_mean,
-        context.search_initial_cov,
+        context.search_initial_cov(spread),
         propagation.scenarios,
         horizon,
         context.setup.state_dim,

@@ -39,9 +39,15 @@ NEGLIGIBLE_ERROR_BAR = 0.05
 
 def predicts_success(task: Task, summary: SearchSummary) -> bool:
     """Whether the search's prediction at its horizon is a success with a negligible error bar."""
+    return prediction_succeeds(task, summary.final_cost_mean, summary.final_cost_std)
+
+
+def prediction_succeeds(task: Task, final_cost_mean: float, final_cost_std: float) -> bool:
+    """Whether a prediction whose cost at its horizon has this mean and standard deviation is a
+    success with a negligible error bar (module docstring)."""
     return (
-        float(summary.final_cost_mean) < task.horizon.grow_below
-        and 2.0 * float(summary.final_cost_std) <= NEGLIGIBLE_ERROR_BAR
+        float(final_cost_mean) < task.horizon.grow_below
+        and 2.0 * float(final_cost_std) <= NEGLIGIBLE_ERROR_BAR
     )
 
 

@@ -373,6 +373,16 @@ class OptimizerSpec(SpecModel):
         "further in the tails than the system draws. The trials, the test rollouts and every "
         "prediction (horizon growth, the stored prediction, V predicted) keep p(x_0) itself.",
     )
+    start_spread_from: Literal["first_search", "predicted_success"] = spec_field(
+        "first_search",
+        description="When start_spread takes effect. 'first_search': in every search. "
+        "'predicted_success': the searches optimise on p(x_0) itself until one predicts "
+        "success at the maximum horizon (expected cost at the horizon below "
+        "horizon.grow_below, 2-sigma error bar at most 0.05); that search then continues from "
+        "its policy with the spread (same model, no extra trial), and every later search uses "
+        "the spread. A wide start can hide the swing-up from the first searches; this finds it "
+        "first, then makes it robust.",
+    )
     start_split: tuple[Text, ...] = spec_field(
         (),
         description="State entries along which the policy search represents p(x_0) by a "

@@ -231,6 +231,14 @@ class Task(SpecModel):
                 "holds a policy while the stopping rule counts its trials, and the rule is off",
                 "set stopping.successful_trials, or stopping.hold_policy: false",
             )
+        optimizer = self.optimizer
+        if optimizer.start_spread_from != "first_search" and optimizer.start_spread == 1.0:
+            raise FieldError(
+                "optimizer.start_spread_from",
+                "switches the start spread on once success is predicted, and "
+                "optimizer.start_spread is 1 (no spread)",
+                "set optimizer.start_spread, or leave start_spread_from out",
+            )
         if self.stopping.successful_trials is not None and not self.evaluation.defines_success:
             raise FieldError(
                 "stopping.successful_trials",
