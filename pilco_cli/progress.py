@@ -340,7 +340,17 @@ def event_line(kind: str, data: dict[str, Any]) -> str | None:
         return (
             f"{search}: success predicted at the maximum horizon on p(x_0) (A_T "
             f"{data['final_cost_mean']:.3f}); continuing from this policy with the start spread "
-            f"{data['start_spread']:g} (every later search uses it)"
+            f"{data['start_spread']:g}"
+        )
+    if kind == "start_spread_done":
+        verdict = (
+            "kept: every later search uses the spread"
+            if data["kept"]
+            else "dropped: the search keeps its policy on p(x_0), the next search tries again"
+        )
+        return (
+            f"{search}: the widened-start policy predicts A_T {data['final_cost_mean']:.3f} on "
+            f"p(x_0); {verdict}"
         )
     if kind == "search_done" and data.get("held"):
         return (

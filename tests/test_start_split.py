@@ -251,3 +251,58 @@ def test_the_spread_from_predicted_success_needs_a_spread(tmp_path: Path) -> Non
         task_from_data(data)
     data["optimizer"]["start_spread"] = 1.5
     assert task_from_data(data).optimizer.start_spread_from == "predicted_success"
+
+
+def test_a_widened_policy_that_loses_the_success_is_dropped(tmp_path: Path, monkeypatch):
+    """When the continuation on the widened start ends with a policy that no longer predicts
+    success on p(x_0), the search keeps its policy from p(x_0), the spread stays off, and the
+    next search at the maximum horizon tries again."""
+    from test_stopping import _balance_task, _trained
+
+    import pilco_cli.learn.loop as loop
+    from pilco_cli.store import RunDirectory
+
+    calls = []
+
+    def sabotaging(*args, **kwargs):
+        result = search_policy(*args, **kwargs)
+        widened = not np.array_equal(np.asarray(args[7]), calls[0][0]) if calls else False
+        if widened and not any(seen for _, seen, _ in calls):
+            # The first continuation on the widened start: a policy that applies no force.
+            result = result._replace(policy=jax.tree.map(jnp.zeros_like, result.policy))
+        calls.append((np.asarray(args[7]), widened, result))
+        return result
+
+    monkeypatch.setattr(loop, "search_policy", sabotaging)
+    task = _balance_task(
+        tmp_path / "task.yaml",
+        optimizer={
+            "gp_iterations": 30,
+            "policy_iterations": 20,
+            "policy_restarts": 0,
+            "start_spread": 2.0,
+            "start_spread_from": "predicted_success",
+        },
+        stopping={"successful_trials": 3},
+    )
+    run_dir, log = _trained(tmp_path, task)
+    run = RunDirectory.open(run_dir)
+    records = run.searches()
+    assert [seen for _, seen, _ in calls[:4]] == [False, True, False, True]
+    first, dropped, again, kept = (result for _, _, result in calls[:4])
+    # Search 0 kept its policy from p(x_0), the spread stayed off; its costs count both.
+    assert not records[0].summary.spread and records[1].summary.spread
+    for stored, found in zip(
+        jax.tree.leaves(records[0].policy), jax.tree.leaves(first.policy), strict=True
+    ):
+        np.testing.assert_array_equal(np.asarray(stored), np.asarray(found))
+    assert records[0].summary.objective == first.objective
+    assert records[0].summary.iterations == first.iterations + dropped.iterations
+    assert len(records[0].optimizer.objective) == len(first.trace)
+    assert "was dropped" in records[0].optimizer.message
+    # Search 1 tried again from its own policy on p(x_0), and kept the continuation.
+    assert records[1].summary.objective == kept.objective
+    assert len(records[1].optimizer.objective) == len(again.trace) + len(kept.trace)
+    assert "search 0: the widened-start policy predicts A_T" in log and "dropped" in log
+    assert "search 1: the widened-start policy predicts A_T" in log and "kept" in log
+    run.close()

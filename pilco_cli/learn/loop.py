@@ -244,34 +244,14 @@ def _one_search(
     policy = warm.policy if result is None else result.policy
     began = time.perf_counter()
     predicted = context.predict(warm.horizon, policy, dynamics, noise)
-    if result is not None and not spread and _spread_due(context, warm.horizon, predicted):
-        on_event(
-            "start_spread",
-            {
-                "search": search,
-                "final_cost_mean": float(predicted.cost_mean[-1]),
-                "start_spread": float(context.task.optimizer.start_spread),
-            },
-        )
-        spread = True
-        pegasus = _pegasus_inputs(context, search, warm.horizon, model, spread)
-        widened = _search_policy(
-            context,
-            search,
-            warm._replace(policy=policy),
-            0,
-            dynamics,
-            noise,
-            on_event,
-            pegasus,
-            spread,
-        )
-        result = _continued(result, widened)
-        policy = result.policy
-        began = time.perf_counter()
-        predicted = context.predict(warm.horizon, policy, dynamics, noise)
-    prediction = Prediction.of(predicted)
     predict_seconds = time.perf_counter() - began
+    if result is not None and not spread and _spread_due(context, warm.horizon, predicted):
+        result, widened_prediction, seconds = _widen(
+            context, search, warm, result, predicted, model, dynamics, noise, on_event
+        )
+        if widened_prediction is not None:
+            predicted, predict_seconds, spread = widened_prediction, seconds, True
+    prediction = Prediction.of(predicted)
     if result is None:
         exploration = float(context.task.cost.exploration)
         result = _held(policy, float(objective_from_prediction(predicted, exploration)))
@@ -339,22 +319,74 @@ def _spread_due(context: LearningContext, horizon: int, predicted: Any) -> bool:
     )
 
 
-def _continued(first: SearchResult, widened: SearchResult) -> SearchResult:
+def _widen(
+    context: LearningContext,
+    search: int,
+    warm: WarmStart,
+    first: SearchResult,
+    first_prediction: Any,
+    model: Any,
+    dynamics: Any,
+    noise: np.ndarray,
+    on_event: Event,
+) -> tuple[SearchResult, Any, float]:
+    """``optimizer.start_spread_from: predicted_success``, in the search whose policy ``first``,
+    optimised on p(x_0), predicts success at the maximum horizon (``first_prediction``): continue
+    from that policy on
+    p(x_0) widened by ``optimizer.start_spread``. The continuation is kept when its policy still
+    predicts success on p(x_0), and the spread is then on for every later search; otherwise the
+    search keeps ``first``'s policy and the next search tries again (a policy in a narrow basin
+    can lose the swing-up while the optimiser adapts it to the wider start).
+
+    Returns the search's outcome (:func:`_continued`), the kept continuation's prediction (None:
+    dropped) and the seconds of that prediction."""
+    on_event(
+        "start_spread",
+        {
+            "search": search,
+            "final_cost_mean": float(first_prediction.cost_mean[-1]),
+            "start_spread": float(context.task.optimizer.start_spread),
+        },
+    )
+    pegasus = _pegasus_inputs(context, search, warm.horizon, model, True)
+    warm = warm._replace(policy=first.policy)
+    widened = _search_policy(context, search, warm, 0, dynamics, noise, on_event, pegasus, True)
+    began = time.perf_counter()
+    predicted = context.predict(warm.horizon, widened.policy, dynamics, noise)
+    seconds = time.perf_counter() - began
+    kept = _spread_due(context, warm.horizon, predicted)
+    on_event(
+        "start_spread_done",
+        {"search": search, "kept": kept, "final_cost_mean": float(predicted.cost_mean[-1])},
+    )
+    return _continued(first, widened, kept), predicted if kept else None, seconds
+
+
+def _continued(first: SearchResult, widened: SearchResult, kept: bool) -> SearchResult:
     """One search's outcome from its optimisation on p(x_0) followed by the optimisation on the
-    widened start from the policy found: the second's policy and objective (V on the widened
-    start), both traces one after the other, their iterations, evaluations and time added."""
+    widened start from the policy found. Kept: the second's policy and objective (V on the
+    widened start), both traces one after the other. Dropped: the first's policy, objective and
+    trace. Either way the iterations, evaluations and time of both are added."""
+    final = widened if kept else first
+    trace = [first.trace, widened.trace] if kept else [first.trace]
+    if kept:
+        note = f"continued on the widened start after {first.iterations} iterations on p(x_0)"
+    else:
+        note = (
+            f"its continuation on the widened start ({widened.iterations} iterations) was "
+            "dropped: that policy does not predict success on p(x_0)"
+        )
     return SearchResult(
-        policy=widened.policy,
-        objective=widened.objective,
+        policy=final.policy,
+        objective=final.objective,
         initial_objective=first.initial_objective,
-        trace=np.concatenate([np.asarray(first.trace), np.asarray(widened.trace)]),
+        trace=np.concatenate([np.asarray(part) for part in trace]),
         iterations=first.iterations + widened.iterations,
         evaluations=first.evaluations + widened.evaluations,
         restart_objectives=first.restart_objectives,
         winner=first.winner,
         recovered=" ".join(text for text in (first.recovered, widened.recovered) if text),
-        message=f"{widened.message} (continued on the widened start after {first.iterations} "
-        "iterations on p(x_0))",
+        message=f"{final.message} ({note})",
         seconds=first.seconds + widened.seconds,
     )
 

@@ -379,9 +379,11 @@ class OptimizerSpec(SpecModel):
         "'predicted_success': the searches optimise on p(x_0) itself until one predicts "
         "success at the maximum horizon (expected cost at the horizon below "
         "horizon.grow_below, 2-sigma error bar at most 0.05); that search then continues from "
-        "its policy with the spread (same model, no extra trial), and every later search uses "
-        "the spread. A wide start can hide the swing-up from the first searches; this finds it "
-        "first, then makes it robust.",
+        "its policy with the spread (same model, no extra trial). If the continued policy "
+        "still predicts success on p(x_0), it is kept and every later search uses the spread; "
+        "otherwise the search keeps its policy and the next search tries again. A wide start "
+        "can hide the swing-up from the first searches; this finds it first, then makes it "
+        "robust.",
     )
     start_split: tuple[Text, ...] = spec_field(
         (),
