@@ -247,6 +247,7 @@ def test_the_spread_from_predicted_success_needs_a_spread(tmp_path: Path) -> Non
     task = load_task(ROOT / "tasks" / "cartpole.yaml")
     data = task.model_dump(mode="json")
     data["optimizer"]["start_spread_from"] = "predicted_success"
+    data["optimizer"]["start_spread"] = 1.0
     with pytest.raises(Exception, match=r"optimizer\.start_spread_from"):
         task_from_data(data)
     data["optimizer"]["start_spread"] = 1.5
@@ -303,6 +304,16 @@ def test_a_widened_policy_that_loses_the_success_is_dropped(tmp_path: Path, monk
     # Search 1 tried again from its own policy on p(x_0), and kept the continuation.
     assert records[1].summary.objective == kept.objective
     assert len(records[1].optimizer.objective) == len(again.trace) + len(kept.trace)
+    # Search 0's policy, never trained on the widened start, does not count toward the rule
+    # although it predicted success at the maximum horizon (and, here, its trial succeeded).
+    from pilco_cli.context import run_context
+    from pilco_cli.learn.stopping import _streaks, predicts_success, trial_succeeded
+
+    context, rollouts = run_context(run), run.rollouts()
+    trial_0 = next(r for r in rollouts if r.kind == "policy" and r.policy_search == 0)
+    assert predicts_success(context.task, records[0].summary) and trial_succeeded(context, trial_0)
+    streaks = _streaks(context, [r.summary for r in records], rollouts)
+    assert streaks[0] == 0 and streaks[1] == 1
     assert "search 0: the widened-start policy predicts A_T" in log and "dropped" in log
     assert "search 1: the widened-start policy predicts A_T" in log and "kept" in log
     run.close()

@@ -11,9 +11,11 @@ states, never test rollouts.
   success (the report's notion; reported by ``pilco evaluate``).
 - The stopping rule (:func:`stopping_search`, the task's ``stopping.successful_trials`` = k): a
   run ends after the trial of search j when each of the searches j-k+1 .. j ran at the maximum
-  horizon from the last start distribution, predicted success there, and had a successful trial
-  on the system. A trial succeeds when it was not aborted and, with an
-  ``evaluation.success_distance``, its last measured state lies within it
+  horizon from the last start distribution (and with the start spread where the task's
+  ``optimizer.start_spread_from`` is ``predicted_success``: a policy never trained on the widened
+  start does not count), predicted success there, and had a successful trial on the system. A
+  trial succeeds when it was not aborted and, with an ``evaluation.success_distance``, its last
+  measured state lies within it
   (:func:`pilco_cli.interaction.rollouts_succeeded`, the test rollouts' definition, applied to
   the measured state). The rule is a pure function of what the run stores, so a resumed run stops
   where an uninterrupted one does.
@@ -103,7 +105,9 @@ def _streaks(
     rollouts: Sequence[RolloutRecord],
 ) -> list[int]:
     """Per search: how many searches in a row up to it ran at the maximum horizon from the last
-    start distribution, predicted success there and had a successful trial."""
+    start distribution (with the start spread, once ``optimizer.start_spread_from:
+    predicted_success`` has switched it on), predicted success there and had a successful
+    trial."""
     last_stage = len(context.task.initial_state.stages()) - 1
     trials = {r.policy_search: r for r in rollouts if r.kind == "policy"}
     streaks, streak = [], 0
@@ -113,6 +117,7 @@ def _streaks(
             trial is not None
             and int(summary.horizon) == context.max_horizon
             and int(summary.stage) == last_stage
+            and bool(summary.spread)
             and predicts_success(context.task, summary)
             and trial_succeeded(context, trial)
         )

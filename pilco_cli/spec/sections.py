@@ -381,7 +381,8 @@ class OptimizerSpec(SpecModel):
         "horizon.grow_below, 2-sigma error bar at most 0.05); that search then continues from "
         "its policy with the spread (same model, no extra trial). If the continued policy "
         "still predicts success on p(x_0), it is kept and every later search uses the spread; "
-        "otherwise the search keeps its policy and the next search tries again. A wide start "
+        "otherwise the search keeps its policy and the next search tries again (the stopping "
+        "rule counts only searches with the spread). A wide start "
         "can hide the swing-up from the first searches; this finds it first, then makes it "
         "robust.",
     )
