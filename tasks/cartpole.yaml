@@ -1,6 +1,11 @@
 # Cart-pole swing-up and balancing with zero-order-hold control.
 # Report: section 3.7.1, Table C.1 (parameters) and Table 3.2 (results: 98.3 % success, 1.5 % fail).
 # State order [x, dx, dtheta, theta]; theta is measured anticlockwise from hanging down.
+# The system, cost, policy and test are Table C.1's. How it learns departs from the report in
+# three places, each marked "Departure" below, to learn from less interaction on every seed:
+# over 20 seeds, median 99.9 % success after 26.5 s of interaction, every seed >= 98.6 %
+# (benchmarks/results/cartpole-spread-after-success/; the report's settings, which
+# tasks/cartpole-report-settings.yaml keeps: 96.8 % after 63.8 s, worst 94.3 %, 10 seeds).
 name: cartpole
 reproduces: "3.2"    # the report's results table (pilco report of a sweep shows its row)
 seed: 0
@@ -31,9 +36,14 @@ cost:
   exploration: -0.2  # b (Table C.1)
   target: [0.0, null, null, 3.141592653589793]  # x = 0, theta = pi (Table C.1)
 horizon:
-  initial: 2.5     # s, T_init (Table C.1)
-  max: 6.3         # s, T_max (Table C.1)
-  growth: 1.25     # Algorithm 2 line 9
+  # Departure: Table C.1 grows T from 2.5 s to 6.3 s; here it is 4 s from the first search, as
+  # in the reference implementation's cart-pole scenario. The swing-up takes ~1.5 s and a
+  # policy trained on 4 s balances for the whole 6.3-s test, so the longer searches bought no
+  # success and cost interaction (their trials) and time; the stopping rule can count from the
+  # first search (benchmarks/notes/cartpole-data-efficiency.md, "maximum horizon 4 s").
+  initial: 4.0     # s
+  max: 4.0         # s
+  growth: 1.25     # Algorithm 2 line 9 (unused at a fixed horizon)
   grow_below: 0.2  # section 3.7, "small below 0.2"
 policy:
   kind: rbf
@@ -41,7 +51,7 @@ policy:
 random_rollouts:
   count: 1         # "a single random initial trajectory" (section 3.7.1, Fig. 3.16(a))
   duration: 2.5    # s, Fig. 3.16(a): "policy based on 2.5 s experience"
-policy_searches: 12  # PS (Table C.1)
+policy_searches: 12  # PS (Table C.1); the stopping rule ends most runs after 4-7
 model:
   # Table C.1 lists no sparse GP (Tables C.2 and C.3 do). The full GP throughout takes the run
   # to ~17 min on 2 cores (the last searches at n = 450-575 points cost ~1 s per value and
@@ -64,6 +74,20 @@ optimizer:
   # p(x0) that the fastest swing-ups drop (91-94 % success on 2 of 5 seeds without the split;
   # benchmarks/results/cartpole-single-start.md and cartpole-split-theta.md).
   start_split: [theta]
+  # Departure: once a policy predicts success, the searches train it on p(x0) with 1.5 times its
+  # standard deviations (trials and tests keep p(x0)): the last few % of failures are starts in
+  # the tails of p(x0). Not from the first search: a wide start from the first search kept one
+  # seed in ten from ever finding the swing-up (seed 0: 1.9 % success after 50.5 s).
+  start_spread: 1.5
+  start_spread_from: predicted_success
+# Departure: the report runs all 12 policy searches. The run ends once 3 searches in a row at
+# the maximum horizon predicted success and their trials ended within 3 cm (judged from the
+# model and the trials only, as on a real system), and the 3 trials test one policy: the later
+# searches of the report's schedule traded a working policy for one that exploits the model's
+# errors (benchmarks/notes/cartpole-data-efficiency.md, "holding the policy").
+stopping:
+  successful_trials: 3
+  hold_policy: true
 evaluation:
   rollouts: 1000   # Algorithm 3
   duration: 6.3    # s; not stated: our choice, T_max, the span of Fig. 3.15

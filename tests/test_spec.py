@@ -51,6 +51,7 @@ def raw(name: str) -> dict[str, Any]:
 #        mean of x_0, Sigma_0 diagonal, evaluation steps)
 REPORT = {
     "cartpole": (0.1, [10], 1 / 16, -0.2, 25, 63, 12, 100, [0, 0, 0, 0], 1e-2, 63),
+    "cartpole-report-settings": (0.1, [10], 1 / 16, -0.2, 25, 63, 12, 100, [0] * 4, 1e-2, 63),
     "cartpole-first-order-hold": (0.1, [10], 1 / 16, -0.2, 25, 63, 12, 100, [0] * 4, 1e-2, 63),
     "pendubot": (0.075, [3.5], 1 / 4, -0.1, 34, 134, 30, 150, [0, 0, PI, PI], 1e-2, 134),
     "pendubot-two-actuators": (
@@ -79,6 +80,11 @@ REPORT = {
 DEPARTURES = {
     # PS = 30 in Table C.2; with 30 the horizon of seed 0 had reached 54 of 134 steps.
     "pendubot": {"policy_searches": 40},
+    # A fixed 4-s horizon instead of 2.5 s growing to 6.3 s (with the stopping rule and the
+    # start spread: benchmarks/notes/cartpole-data-efficiency.md); the report's schedule is
+    # tasks/cartpole-report-settings.yaml's.
+    "cartpole": {"horizon_steps": (40, 40)},
+    "cartpole-first-order-hold": {"horizon_steps": (40, 40)},
 }
 
 
@@ -89,6 +95,8 @@ ENVIRONMENT_TASKS = {"gym-pendulum", "mujoco-inverted-pendulum", "mujoco-inverte
 # The experiments of section 3.7.1 that replace one of PILCO's components (issue 34): each extends
 # a task and differs from it in these top-level keys only.
 VARIANTS = {
+    # The report's learning schedule, from which tasks/cartpole.yaml departs.
+    "cartpole-report-settings": ("cartpole", {"name", "horizon", "optimizer", "stopping"}),
     "cartpole-quadratic-cost": ("cartpole", {"name", "reproduces", "cost"}),
     "cartpole-deterministic-model": ("cartpole", {"name", "reproduces", "model"}),
     "cartpole-deterministic-model-noise": ("cartpole-deterministic-model", {"name", "model"}),
@@ -142,7 +150,8 @@ def test_shipped_task_has_the_reports_values(name: str) -> None:
     assert task.cost.kind == "saturating"
     assert task.cost.width**2 == pytest.approx(inv_a2, rel=1e-12)
     assert task.cost.exploration == b
-    assert (task.steps(task.horizon.initial), task.steps(task.horizon.max)) == (t_init, t_max)
+    horizon_steps = DEPARTURES.get(name, {}).get("horizon_steps", (t_init, t_max))
+    assert (task.steps(task.horizon.initial), task.steps(task.horizon.max)) == horizon_steps
     assert task.steps(task.evaluation.duration) == eval_steps
     assert task.policy_searches == DEPARTURES.get(name, {}).get("policy_searches", ps)
     assert (task.horizon.growth, task.horizon.grow_below) == (1.25, 0.2)

@@ -1,6 +1,6 @@
-# Experiment (benchmarks): tasks/cartpole.yaml with p(x0) split along theta in the policy search
-# (optimizer.start_split).
-extends: ../../tasks/cartpole.yaml
+# Experiment (benchmarks): tasks/cartpole-report-settings.yaml (the report's learning settings)
+# with p(x0) split along theta in the policy search (optimizer.start_split).
+extends: ../../tasks/cartpole-report-settings.yaml
 name: cartpole-split-theta
 reproduces: null   # an experiment: no row of Table 3.2
 optimizer:
