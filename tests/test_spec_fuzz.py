@@ -373,7 +373,7 @@ def test_zero_step_durations(capsys, workdir: Path, field: str, fraction: float)
 @given(dt=st.floats(min_value=20.0, max_value=1e308) | st.just(1e100))
 def test_dt_larger_than_every_duration(capsys, workdir: Path, dt: float) -> None:
     _, line = validate(capsys, write_task(workdir, with_value("dt", dt)))
-    assert "horizon.initial: 2.5 s is less than one time step" in line
+    assert "horizon.initial: 4 s is less than one time step" in line
 
 
 @settings(FUZZ, max_examples=30)
@@ -400,12 +400,12 @@ def test_huge_counts(capsys, workdir: Path, field: str, excess: int) -> None:
 
 
 def test_run_sizes(capsys, workdir: Path) -> None:
-    data = with_value("policy_searches", 400)  # 400 x 63 steps
+    data = with_value("policy_searches", 700)  # 25 random steps + 700 x 40 steps
     _, line = validate(capsys, write_task(workdir, data))
-    assert "policy_searches: the run can collect 25,225 training points" in line
+    assert "policy_searches: the run can collect 28,025 training points" in line
     data = with_value("random_rollouts.duration", 1000.0, with_value("random_rollouts.count", 30))
     _, line = validate(capsys, write_task(workdir, data))
-    assert "random_rollouts.count: the run can collect 300,756 training points" in line
+    assert "random_rollouts.count: the run can collect 300,480 training points" in line
     data = with_value("evaluation.duration", 1000.0, with_value("evaluation.rollouts", 1001))
     _, line = validate(capsys, write_task(workdir, data))
     assert "evaluation.rollouts: 1,001 rollouts of 10,000 steps are 10,010,000 steps" in line

@@ -261,13 +261,15 @@ def test_95_percent_success_after_is_the_first_curve_entry_that_reaches_it() -> 
 
 def test_a_manifest_of_an_earlier_version_describes_the_same_sweep() -> None:
     """A task dumped before a setting existed (here: without model.predictive_variance,
-    model.added_variance and stopping, which take their defaults) is the same task; another value
-    is not."""
-    task = load_task(Path(__file__).resolve().parent.parent / "tasks" / "cartpole.yaml")
+    model.added_variance, optimizer.start_spread_from and stopping, which take their defaults) is
+    the same task; another value is not."""
+    tasks = Path(__file__).resolve().parent.parent / "tasks"
+    task = load_task(tasks / "cartpole-report-settings.yaml")
     text = dump_task(task)
     older = yaml.safe_load(text)
     for key in ("predictive_variance", "added_variance"):
         del older["model"][key]
+    del older["optimizer"]["start_spread_from"]
     del older["stopping"]
 
     def manifest(task_yaml: str) -> Manifest:
