@@ -237,6 +237,10 @@ class SearchSummary(NamedTuple):
     # before optimizer.start_spread_from: predicted_success was met); a run written before this
     # field has the spread in every search.
     spread: bool = True
+    # E[c(x_T)] and its standard deviation at the end of the prediction over evaluation.duration
+    # (stopping.predicted_through_test); +inf (never a success) where the task does not ask for it.
+    test_cost_mean: float = float("inf")
+    test_cost_std: float = float("inf")
 
     @classmethod
     def from_tree(cls, tree: dict) -> SearchSummary:

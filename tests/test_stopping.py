@@ -213,3 +213,61 @@ def test_a_hold_without_the_rule_is_refused(tmp_path: Path, capsys) -> None:
     assert main(["validate", str(task)]) == EXIT_BAD_INPUT
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "stopping.hold_policy" in err[0], err
+
+
+def test_the_prediction_through_the_test_is_a_condition_when_asked_for(stopped) -> None:
+    """stopping.predicted_through_test: a counted search's prediction over the test's duration
+    must end in success too; a run that did not compute it (+inf) never satisfies it."""
+    run = RunDirectory.open(stopped[0])
+    context = run_context(run)
+    summaries, rollouts = run.search_summaries(), run.rollouts()
+    last = len(summaries) - 1
+    task = updated_task(
+        context.task, {"stopping.successful_trials": 2, "stopping.predicted_through_test": True}
+    )
+    on = dataclasses.replace(context, task=task)
+    assert math.isinf(summaries[-1].test_cost_mean)  # the fixture's task does not ask for it
+    assert stopping_search(on, summaries, rollouts) is None
+
+    def with_test_cost(mean: float, std: float) -> list:
+        return [s._replace(test_cost_mean=mean, test_cost_std=std) for s in summaries]
+
+    assert stopping_search(on, with_test_cost(0.01, 0.001), rollouts) == last
+    assert stopping_search(on, with_test_cost(0.5, 0.001), rollouts) is None  # drifted away
+    assert stopping_search(on, with_test_cost(0.01, 0.2), rollouts) is None  # not certain
+    run.close()
+
+
+def test_the_loop_stores_the_prediction_through_the_test(tmp_path: Path) -> None:
+    task = _balance_task(
+        tmp_path / "task.yaml",
+        stopping={"successful_trials": 2, "predicted_through_test": True},
+        evaluation={
+            "duration": 3.0,
+            "rollouts": 10,
+            "distance_bins": [0.03, 0.1, 0.6],
+            "success_distance": 0.03,
+            "failure_distance": 0.6,
+        },
+    )
+    run_dir, _ = _trained(tmp_path, task)
+    run = RunDirectory.open(run_dir)
+    context = run_context(run)
+    record = run.searches()[-1]
+    dynamics, noise = context.propagation_model(record.model.build())
+    steps = context.steps(context.task.evaluation.duration)
+    assert steps > record.summary.horizon
+    predicted = context.predict(steps, record.policy, dynamics, noise)
+    assert record.summary.test_cost_mean == float(predicted.cost_mean[-1])
+    assert record.summary.test_cost_std == math.sqrt(max(float(predicted.cost_var[-1]), 0.0))
+    assert len(run.search_summaries()) < SEARCHES  # it balances through 3 s: the rule stopped
+    run.close()
+
+
+def test_the_prediction_through_the_test_needs_the_rule(tmp_path: Path, capsys) -> None:
+    task = _balance_task(
+        tmp_path / "task.yaml",
+        stopping={"successful_trials": None, "predicted_through_test": True},
+    )
+    assert main(["validate", str(task)]) == EXIT_BAD_INPUT
+    assert "stopping.predicted_through_test" in capsys.readouterr().err

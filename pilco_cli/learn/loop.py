@@ -252,6 +252,9 @@ def _one_search(
         if widened_prediction is not None:
             predicted, predict_seconds, spread = widened_prediction, seconds, True
     prediction = Prediction.of(predicted)
+    test_cost = _test_cost(
+        context, result.policy if result is not None else policy, dynamics, noise
+    )
     if result is None:
         exploration = float(context.task.cost.exploration)
         result = _held(policy, float(objective_from_prediction(predicted, exploration)))
@@ -279,6 +282,8 @@ def _one_search(
         winner=result.winner,
         held=hold,
         spread=spread,
+        test_cost_mean=test_cost[0],
+        test_cost_std=test_cost[1],
     )
     record = SearchRecord(
         summary=summary,
@@ -307,6 +312,20 @@ def _held(policy: Any, objective: float) -> SearchResult:
         message="held: the stopping rule counts this policy's trials",
         seconds=0.0,
     )
+
+
+def _test_cost(
+    context: LearningContext, policy: Any, dynamics: Any, noise: np.ndarray
+) -> tuple[float, float]:
+    """Mean and standard deviation of the cost at the end of ``policy``'s prediction over the
+    test's duration (``stopping.predicted_through_test``, read by the stopping rule); +inf where
+    the task does not ask for it."""
+    if not context.task.stopping.predicted_through_test:
+        return float("inf"), float("inf")
+    steps = context.steps(context.task.evaluation.duration)
+    predicted = context.predict(steps, policy, dynamics, noise)
+    variance = max(float(predicted.cost_var[-1]), 0.0)
+    return float(predicted.cost_mean[-1]), float(np.sqrt(variance))
 
 
 def _spread_due(context: LearningContext, horizon: int, predicted: Any) -> bool:

@@ -13,7 +13,9 @@ states, never test rollouts.
   run ends after the trial of search j when each of the searches j-k+1 .. j ran at the maximum
   horizon from the last start distribution (and with the start spread where the task's
   ``optimizer.start_spread_from`` is ``predicted_success``: a policy never trained on the widened
-  start does not count), predicted success there, and had a successful trial on the system. A
+  start does not count), predicted success there (with ``stopping.predicted_through_test``
+  also at the end of a prediction over the test's duration), and had a successful trial on the
+  system. A
   trial succeeds when it was not aborted and, with an ``evaluation.success_distance``, its last
   measured state lies within it
   (:func:`pilco_cli.interaction.rollouts_succeeded`, the test rollouts' definition, applied to
@@ -99,6 +101,12 @@ def holds_policy(
     return _streaks(context, summaries, rollouts)[-1] >= 1
 
 
+def _succeeds_through_test(task: Task, summary: SearchSummary) -> bool:
+    """Whether the search's prediction over the test's duration ends in success
+    (``stopping.predicted_through_test``; False where it was not computed: +inf)."""
+    return prediction_succeeds(task, summary.test_cost_mean, summary.test_cost_std)
+
+
 def _streaks(
     context: LearningContext,
     summaries: Sequence[SearchSummary],
@@ -109,6 +117,7 @@ def _streaks(
     predicted_success`` has switched it on), predicted success there and had a successful
     trial."""
     last_stage = len(context.task.initial_state.stages()) - 1
+    through_test = context.task.stopping.predicted_through_test
     trials = {r.policy_search: r for r in rollouts if r.kind == "policy"}
     streaks, streak = [], 0
     for summary in summaries:
@@ -118,6 +127,7 @@ def _streaks(
             and int(summary.horizon) == context.max_horizon
             and int(summary.stage) == last_stage
             and bool(summary.spread)
+            and (not through_test or _succeeds_through_test(context.task, summary))
             and predicts_success(context.task, summary)
             and trial_succeeded(context, trial)
         )

@@ -418,6 +418,14 @@ class StoppingSpec(SpecModel):
         "not traded for one the model is wrong about. A failed trial ends the count and the "
         "next search optimises again. Needs successful_trials.",
     )
+    predicted_through_test: bool = spec_field(
+        False,
+        description="Also require of each counted search that its policy, predicted by its "
+        "model from p(x_0) over the test's duration (evaluation.duration), ends in success "
+        "there too (expected cost below horizon.grow_below, 2-sigma error bar at most 0.05): a "
+        "policy searched over a horizon shorter than the test can hold the target at T and "
+        "drift away after it. Costs one longer prediction per search.",
+    )
 
 
 class EvaluationSpec(SpecModel):

@@ -231,6 +231,12 @@ class Task(SpecModel):
                 "holds a policy while the stopping rule counts its trials, and the rule is off",
                 "set stopping.successful_trials, or stopping.hold_policy: false",
             )
+        if self.stopping.predicted_through_test and self.stopping.successful_trials is None:
+            raise FieldError(
+                "stopping.predicted_through_test",
+                "is a condition of the stopping rule, and the rule is off",
+                "set stopping.successful_trials, or stopping.predicted_through_test: false",
+            )
         optimizer = self.optimizer
         if optimizer.start_spread_from != "first_search" and optimizer.start_spread == 1.0:
             raise FieldError(
