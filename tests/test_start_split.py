@@ -179,11 +179,25 @@ def test_mixture_prediction_combines_the_components_by_their_moments() -> None:
     np.testing.assert_allclose(float(mixture.cost_var[0]), costs.var(), rtol=0.03)
 
 
+def _spread_from_success_task(base: Path, **changes) -> Path:
+    """tests/test_stopping.py's balance task with the start spread 2 once success is predicted
+    and the rule counting three trials."""
+    from test_stopping import _balance_task
+
+    optimizer = {"gp_iterations": 30, "policy_iterations": 20, "policy_restarts": 0}
+    return _balance_task(
+        base / "task.yaml",
+        optimizer={**optimizer, "start_spread": 2.0, "start_spread_from": "predicted_success"},
+        stopping={"successful_trials": 3},
+        **changes,
+    )
+
+
 def test_the_spread_from_predicted_success_first_finds_then_widens(tmp_path: Path, monkeypatch):
     """optimizer.start_spread_from: predicted_success. The searches optimise on p(x_0) itself
     until a policy predicts success at the maximum horizon; that search then continues from that
     policy on the widened start, and every later search optimises on the widened start only."""
-    from test_stopping import _balance_task, _trained
+    from test_stopping import _trained
 
     import pilco_cli.learn.loop as loop
     from pilco_cli.context import run_context
@@ -197,18 +211,7 @@ def test_the_spread_from_predicted_success_first_finds_then_widens(tmp_path: Pat
         return result
 
     monkeypatch.setattr(loop, "search_policy", recording)
-    task = _balance_task(
-        tmp_path / "task.yaml",
-        optimizer={
-            "gp_iterations": 30,
-            "policy_iterations": 20,
-            "policy_restarts": 0,
-            "start_spread": 2.0,
-            "start_spread_from": "predicted_success",
-        },
-        horizon={"initial": 0.8, "max": 1.5},
-        stopping={"successful_trials": 3},
-    )
+    task = _spread_from_success_task(tmp_path, horizon={"initial": 0.8, "max": 1.5})
     run_dir, log = _trained(tmp_path, task)
     run = RunDirectory.open(run_dir)
     context, records = run_context(run), run.searches()
@@ -258,7 +261,7 @@ def test_a_widened_policy_that_loses_the_success_is_dropped(tmp_path: Path, monk
     """When the continuation on the widened start ends with a policy that no longer predicts
     success on p(x_0), the search keeps its policy from p(x_0), the spread stays off, and the
     next search at the maximum horizon tries again."""
-    from test_stopping import _balance_task, _trained
+    from test_stopping import _trained
 
     import pilco_cli.learn.loop as loop
     from pilco_cli.store import RunDirectory
@@ -275,17 +278,7 @@ def test_a_widened_policy_that_loses_the_success_is_dropped(tmp_path: Path, monk
         return result
 
     monkeypatch.setattr(loop, "search_policy", sabotaging)
-    task = _balance_task(
-        tmp_path / "task.yaml",
-        optimizer={
-            "gp_iterations": 30,
-            "policy_iterations": 20,
-            "policy_restarts": 0,
-            "start_spread": 2.0,
-            "start_spread_from": "predicted_success",
-        },
-        stopping={"successful_trials": 3},
-    )
+    task = _spread_from_success_task(tmp_path)
     run_dir, log = _trained(tmp_path, task)
     run = RunDirectory.open(run_dir)
     records = run.searches()

@@ -218,7 +218,7 @@ def _one_search(
     start's policy: fit and predict, no optimisation; its objective is the single-Gaussian
     prediction's V (3.25). Before ``optimizer.start_spread_from: predicted_success`` is met, the
     search optimises on p(x_0) itself, and once its policy predicts success at the maximum
-    horizon it continues from that policy with the spread (:func:`_continued`).
+    horizon it continues from that policy with the spread (:func:`_widen`).
 
     Returns the stored record and the fitted dynamics model.
     """
@@ -249,29 +249,29 @@ def _one_search(
         result, widened_prediction, seconds = _widen(
             context, search, warm, result, predicted, model, dynamics, noise, on_event
         )
+        policy = result.policy
         if widened_prediction is not None:
             predicted, predict_seconds, spread = widened_prediction, seconds, True
     prediction = Prediction.of(predicted)
-    test_cost = _test_cost(
-        context, result.policy if result is not None else policy, dynamics, noise
-    )
+    test_cost = _test_cost(context, policy, dynamics, noise)
     if result is None:
         exploration = float(context.task.cost.exploration)
         result = _held(policy, float(objective_from_prediction(predicted, exploration)))
 
+    final_mean, final_std = _final_cost(prediction)
     summary = SearchSummary(
         search=search,
         n=len(inputs),
         sparse=model.is_sparse,
         horizon=warm.horizon,
-        next_horizon=_next_horizon(context, warm.horizon, float(prediction.cost_mean[-1])),
+        next_horizon=_next_horizon(context, warm.horizon, final_mean),
         stage=warm.stage,
-        next_stage=_next_stage(context, warm.stage, float(prediction.cost_mean[-1])),
+        next_stage=_next_stage(context, warm.stage, final_mean),
         objective=result.objective,
         initial_objective=result.initial_objective,
         predicted_V=float(prediction.cost_mean.sum()),
-        final_cost_mean=float(prediction.cost_mean[-1]),
-        final_cost_std=float(np.sqrt(max(float(prediction.cost_var[-1]), 0.0))),
+        final_cost_mean=final_mean,
+        final_cost_std=final_std,
         gp_fit_seconds=fit_seconds,
         policy_search_seconds=result.seconds,
         prediction_seconds=predict_seconds,
@@ -323,18 +323,21 @@ def _test_cost(
     if not context.task.stopping.predicted_through_test:
         return float("inf"), float("inf")
     steps = context.steps(context.task.evaluation.duration)
-    predicted = context.predict(steps, policy, dynamics, noise)
-    variance = max(float(predicted.cost_var[-1]), 0.0)
-    return float(predicted.cost_mean[-1]), float(np.sqrt(variance))
+    return _final_cost(context.predict(steps, policy, dynamics, noise))
+
+
+def _final_cost(predicted: Any) -> tuple[float, float]:
+    """Mean and standard deviation of the cost at the end of a prediction (its variance clipped
+    at 0 against rounding)."""
+    return float(predicted.cost_mean[-1]), float(np.sqrt(max(float(predicted.cost_var[-1]), 0.0)))
 
 
 def _spread_due(context: LearningContext, horizon: int, predicted: Any) -> bool:
     """Whether a search's policy, optimised on p(x_0) itself, switches the start spread on: its
     prediction succeeds (:func:`pilco_cli.learn.stopping.prediction_succeeds`) at the maximum
     horizon."""
-    final_std = float(np.sqrt(max(float(predicted.cost_var[-1]), 0.0)))
     return horizon == context.max_horizon and prediction_succeeds(
-        context.task, float(predicted.cost_mean[-1]), final_std
+        context.task, *_final_cost(predicted)
     )
 
 
@@ -351,11 +354,11 @@ def _widen(
 ) -> tuple[SearchResult, Any, float]:
     """``optimizer.start_spread_from: predicted_success``, in the search whose policy ``first``,
     optimised on p(x_0), predicts success at the maximum horizon (``first_prediction``): continue
-    from that policy on
-    p(x_0) widened by ``optimizer.start_spread``. The continuation is kept when its policy still
-    predicts success on p(x_0), and the spread is then on for every later search; otherwise the
-    search keeps ``first``'s policy and the next search tries again (a policy in a narrow basin
-    can lose the swing-up while the optimiser adapts it to the wider start).
+    from that policy on p(x_0) widened by ``optimizer.start_spread``. The continuation is kept
+    when its policy still predicts success on p(x_0), and the spread is then on for every later
+    search; otherwise the search keeps ``first``'s policy and the next search tries again (a
+    policy in a narrow basin can lose the swing-up while the optimiser adapts it to the wider
+    start).
 
     Returns the search's outcome (:func:`_continued`), the kept continuation's prediction (None:
     dropped) and the seconds of that prediction."""
@@ -488,10 +491,9 @@ def _pegasus_inputs(
     """What the PEGASUS objective of search ``search`` needs (Algorithm 4), when the task's
     ``propagation.method`` is ``pegasus``: its scenarios over ``horizon`` steps, drawn from p(s_0)
     (the single Gaussian, widened by ``optimizer.start_spread`` where ``spread``:
-    ``optimizer.start_split`` is
-    moment matching's) with the run's
-    scenario stream of this search, the same for every iteration and restart of the search; and
-    the GP's noise variance of its targets. Empty for moment matching."""
+    ``optimizer.start_split`` is moment matching's) with the run's scenario stream of this
+    search, the same for every iteration and restart of the search; and the GP's noise variance
+    of its targets. Empty for moment matching."""
     propagation = context.task.propagation
     if propagation.method != "pegasus":
         return {}

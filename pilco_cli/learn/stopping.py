@@ -15,12 +15,10 @@ states, never test rollouts.
   ``optimizer.start_spread_from`` is ``predicted_success``: a policy never trained on the widened
   start does not count), predicted success there (with ``stopping.predicted_through_test``
   also at the end of a prediction over the test's duration), and had a successful trial on the
-  system. A
-  trial succeeds when it was not aborted and, with an ``evaluation.success_distance``, its last
-  measured state lies within it
-  (:func:`pilco_cli.interaction.rollouts_succeeded`, the test rollouts' definition, applied to
-  the measured state). The rule is a pure function of what the run stores, so a resumed run stops
-  where an uninterrupted one does.
+  system. A trial succeeds when it was not aborted and, with an ``evaluation.success_distance``,
+  its last measured state lies within it (:func:`pilco_cli.interaction.rollouts_succeeded`, the
+  test rollouts' definition, applied to the measured state). The rule is a pure function of
+  what the run stores, so a resumed run stops where an uninterrupted one does.
 - With ``stopping.hold_policy`` (:func:`holds_policy`), the searches after the first one that
   counts keep its policy (refit and predict, no optimisation) while the count goes on: the k
   trials then test one policy from k start states. Without it each counted search has its own
