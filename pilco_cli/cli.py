@@ -127,7 +127,7 @@ def _load_task(path: Path) -> Task:
 
     task = load_task(path)
     try:
-        system_of(task.system, task.control.hold)
+        system_of(task.system, task.control.hold, task.control.delay)
     except PilcoUserError as error:
         where = f"{path}: {error.where}" if error.where else str(path)
         raise PilcoUserError(error.what, where, error.fix) from None
@@ -528,8 +528,13 @@ def serve_system(
         bool, typer.Option("--stdio", help="Serve one session on stdin and stdout instead.")
     ] = False,
     delay: Annotated[
-        float, typer.Option(min=0.0, help="Actuation delay (s), shorter than the task's dt.")
-    ] = 0.01,
+        float | None,
+        typer.Option(
+            min=0.0,
+            help="Actuation delay (s), shorter than the task's dt [default: the task's "
+            "control.delay].",
+        ),
+    ] = None,
     realtime: Annotated[
         bool, typer.Option("--realtime", help="Take dt of wall time per interval, as a rig.")
     ] = False,
@@ -539,8 +544,8 @@ def serve_system(
 
     The reference server of docs/socket-systems.md: the task's system and parameters, its
     measurement noise as sensor noise, control.u_max as the motor's limit, and each action
-    applied --delay seconds late. On TCP it prints "listening on HOST:PORT" and serves one
-    connection at a time until stopped (Ctrl-C).
+    applied --delay seconds late (default: the task's control.delay). On TCP it prints
+    "listening on HOST:PORT" and serves one connection at a time until stopped (Ctrl-C).
     """
     from pilco_cli.systems.serve import serve
 

@@ -211,7 +211,7 @@ class LearningContext:
 
 def build_context(task: Task, seed: int | None = None) -> LearningContext:
     """Derive the learning context of ``task`` (optionally with another seed)."""
-    system = system_of(task.system, task.control.hold)
+    system = system_of(task.system, task.control.hold, task.control.delay)
     params = task.system_params(system.params_type)
     layout = system.layout
     learned_names = task.model.learned_state

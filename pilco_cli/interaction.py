@@ -86,6 +86,7 @@ def interact(
             rng,
             abort=abort_condition(context),
             on_rollouts=on_rollouts,
+            delay=context.task.control.delay,
         )
     _refuse_divergence(context, rollouts)
     return rollouts

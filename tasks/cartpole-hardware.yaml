@@ -2,10 +2,11 @@
 # pendulum and cart, sampled at 10 Hz, with the cost width and the horizon the report derived from
 # the pendulum's length. Train it directly, or serve it as a rig for cartpole-hardware-socket.yaml:
 #   pilco serve-system tasks/cartpole-hardware.yaml --port 50007
-# The server adds this task's measurement noise as sensor noise and applies every force 10 ms late
-# (--delay): the real rig's motor, amplifier and friction are not in the report.
+# The report gives neither the rig's sensor noise nor its actuation delay; what a real rig has is
+# assumed below (measurement_noise, control.delay), for training here and for the server alike.
 # Report: Table 3.6 (learned after 17.5 s of interaction, 7 trials: 2 random + 5 with the policy).
 name: cartpole-hardware
+reproduces: "3.6"
 seed: 0
 system:
   kind: cartpole
@@ -18,10 +19,16 @@ dt: 0.1            # s: 10 Hz, "about seven times faster than the characteristic
 control:
   hold: zero_order  # "The zero-order-hold control signal u(tau)"
   u_max: [10.0]    # N, "the torque motor limits implied force constraints of u in [-10, 10] N"
+  # Assumed: each force reaches the cart 10 ms after its measurement (sensor read-out, the
+  # computation of the action, amplifier and motor), a tenth of the interval.
+  delay: 0.01      # s
 initial_state:
   mean: [0.0, 0.0, 0.0, 0.0]
   covariance: {diagonal: [0.01, 0.01, 0.01, 0.01]}   # Sigma_0 = 1e-2 I (Table 3.6)
-measurement_noise: [0.001, 0.001, 0.001, 0.001]     # "very accurate, almost noise free"
+# std per state entry [x, dx, dtheta, theta]. "Very accurate, almost noise free" (the report);
+# assumed: encoders with ~1 mm and ~1 mrad of noise on the positions and velocities from
+# differenced, filtered encoder counts, ten times noisier (1 cm/s, 0.01 rad/s).
+measurement_noise: [0.001, 0.01, 0.01, 0.001]
 cost:
   kind: saturating
   width: 0.07      # m, "1/a ~ 0.07 m"

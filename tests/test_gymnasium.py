@@ -113,6 +113,7 @@ BAD = [
     ("dt", lambda d: d.update(dt=0.1), "dt: 0.1 s is not the environment's 0.05 s per step"),
     ("no-scale", lambda d: d["system"]["states"][1].update(scale=0.0), "no entry has a scale"),
     ("hold", lambda d: d["control"].update(hold="first_order"), "control.hold"),
+    ("delay", lambda d: d["control"].update(delay=0.01), "control.delay: the Pendulum_v1 holds"),
     ("over-limit", lambda d: d["control"].update(u_max=[3.0]),
      "over the Pendulum_v1's torque limit"),
 ]  # fmt: skip

@@ -381,3 +381,10 @@ def test_serve_system_listens_answers_and_stops_on_sigterm() -> None:
         server.send_signal(signal.SIGTERM)
         code = server.wait(timeout=20)
     assert code == 0 and "stopped" in server.stderr.read()
+
+
+def test_the_served_rig_delays_by_the_tasks_control_delay_unless_told() -> None:
+    task = load_task(HARDWARE)
+    assert task.control.delay == 0.01
+    assert rig_factory(task, delay=None, realtime=False, seed=0)().delay == 0.01
+    assert rig_factory(task, delay=0.0, realtime=False, seed=0)().delay == 0.0

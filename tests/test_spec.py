@@ -176,7 +176,8 @@ def test_the_socket_task_is_the_hardware_task_through_a_socket() -> None:
     differences = {
         key for key, value in socket.model_dump().items() if simulated.model_dump()[key] != value
     }
-    assert differences == {"name", "system", "measurement_noise"}
+    assert differences == {"name", "reproduces", "system", "control", "measurement_noise"}
+    assert (simulated.control.delay, socket.control.delay) == (0.01, 0.0)  # the rig delays
 
 
 def test_table_values_of_the_variants_and_the_unicycle() -> None:
@@ -537,6 +538,14 @@ BAD_DATA = [
     ("u_max length", lambda d: d["control"].update(u_max=[10, 10]), "control.u_max", "1 actuator"),
     ("u_max zero", lambda d: d["control"].update(u_max=[0]), "control.u_max.0", "greater than 0"),
     ("hold", lambda d: d["control"].update(hold="second_order"), "control.hold", "first_order"),
+    ("delay >= dt", lambda d: d["control"].update(delay=0.1), "control.delay", "not shorter"),
+    ("delay < 0", lambda d: d["control"].update(delay=-0.01), "control.delay", "0"),
+    (
+        "delay with first-order hold",
+        lambda d: d["control"].update(hold="first_order", delay=0.01),
+        "control.delay",
+        "first_order",
+    ),
     (
         "learned unknown",
         lambda d: d.update(model={"learned_state": ["x", "z"]}),

@@ -213,3 +213,28 @@ def test_simulate_rejects_wrong_shapes_and_holds():
         step(system, params, np.zeros(4), np.zeros(1), 0.1, "second_order")
     with pytest.raises(ValueError, match="needs next_action"):
         step(system, params, np.zeros(4), np.zeros(1), 0.1, "first_order")
+
+
+def test_an_actuation_delay_applies_the_previous_decision_first():
+    """With control.delay, each interval is u_{t-1} over [0, delay) then u_t: checked against
+    DOP853 over both pieces, and the controller still sees the states at the interval ends."""
+    system = get_system("cartpole")
+    params = system.default_params()
+    dt, delay, steps = 0.1, 0.03, 20
+    rng = np.random.default_rng(3)
+    actions = rng.uniform(-5, 5, (steps, 1))
+    x0 = np.array([[0.1, -0.2, 0.3, 0.4]])
+    rollouts = simulate(system, params, x0, lambda o, t: actions[t][None], steps, dt,
+                        "zero_order", 0.0, np.random.default_rng(0), delay=delay)  # fmt: skip
+    x, previous = x0[0], np.zeros(1)
+    for t, u in enumerate(actions):
+        x = reference_interval(system, params, x, previous, previous, delay)
+        x = reference_interval(system, params, x, u, u, dt - delay)
+        previous = u
+        np.testing.assert_allclose(rollouts.states[0, t + 1], x, atol=1e-8)
+    on_time = simulate(system, params, x0, lambda o, t: actions[t][None], steps, dt,
+                       "zero_order", 0.0, np.random.default_rng(0))  # fmt: skip
+    assert np.max(np.abs(on_time.states - rollouts.states)) > 1e-3  # the delay matters
+    with pytest.raises(ValueError, match="zero-order hold of a continuous system"):
+        simulate(system, params, x0, lambda o, t: actions[t][None], steps, dt,
+                 "first_order", 0.0, np.random.default_rng(0), delay=delay)  # fmt: skip

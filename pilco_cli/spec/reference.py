@@ -78,7 +78,7 @@ def _row(path: str, field: FieldInfo, extra: str = "") -> str:
     return "| " + " | ".join(cell.replace("|", "\\|") for cell in cells) + " |"
 
 
-NOT_DURATIONS = ("dt", "system.timeout")  # in seconds, but not durations of a number of steps
+NOT_DURATIONS = ("dt", "system.timeout", "control.delay")  # seconds, not a number of steps
 
 
 def _bound_text(path: str, field: FieldInfo) -> str:

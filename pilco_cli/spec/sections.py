@@ -51,6 +51,14 @@ class ControlSpec(SpecModel):
         unit="N or N m",
         min_length=1,
     )
+    delay: NonNegativeNumber = spec_field(
+        0.0,
+        description="Actuation delay: each decision u_t reaches the system this long into its "
+        "interval, the previous decision acting until then (an amplifier and motor; u_{-1} = "
+        "0). Shorter than dt; zero-order hold and a system the tool simulates continuously "
+        "only. The learned model is not told: it sees the delay as part of the dynamics.",
+        unit="s",
+    )
 
 
 class CovarianceSpec(SpecModel):

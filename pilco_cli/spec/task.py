@@ -225,6 +225,19 @@ class Task(SpecModel):
                     f"{action.limit:g} {action.unit}",
                     f"use at most {action.limit:g}",
                 )
+        delay = self.control.delay
+        if delay >= self.dt:
+            raise FieldError(
+                "control.delay",
+                f"{delay:g} s is not shorter than dt ({self.dt:g} s)",
+                f"use a delay below {self.dt:g} s",
+            )
+        if delay > 0 and self.control.hold != "zero_order":
+            raise FieldError(
+                "control.delay",
+                "delays a held action, and control.hold is first_order",
+                "use control.hold: zero_order, or control.delay: 0",
+            )
         if self.stopping.hold_policy and self.stopping.successful_trials is None:
             raise FieldError(
                 "stopping.hold_policy",

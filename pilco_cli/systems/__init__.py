@@ -38,12 +38,12 @@ def get_system(kind: str) -> System:
     return _SYSTEMS[describe(kind).kind]
 
 
-def system_of(spec: Any, hold: str = "zero_order") -> System:
+def system_of(spec: Any, hold: str = "zero_order", delay: float = 0.0) -> System:
     """The system of a task's validated ``system`` section, to be driven under ``hold``
-    (``control.hold``): the shipped system of its kind, the plug-in it names (``kind: python``,
-    checked with the task's parameters), a system over a socket or a Gymnasium environment (read
-    once, to check the task's state locations). A discrete or external system takes zero-order
-    hold only."""
+    (``control.hold``) with actions ``delay`` seconds late (``control.delay``): the shipped
+    system of its kind, the plug-in it names (``kind: python``, checked with the task's
+    parameters), a system over a socket or a Gymnasium environment (read once, to check the
+    task's state locations). A discrete or external system takes zero-order hold only, on time."""
     if spec.kind == "socket":
         system: System = _remote_system(spec)
     elif spec.kind == "gymnasium":
@@ -55,13 +55,20 @@ def system_of(spec: Any, hold: str = "zero_order") -> System:
         system = plugin_system(spec.plugin, spec.parameter_values(), "system")
     else:
         return get_system(spec.kind)
-    if hold != "zero_order" and (system.discrete or isinstance(system, ExternalSystem)):
+    if system.discrete or isinstance(system, ExternalSystem):
         how = "steps discretely" if system.discrete else "holds each action itself"
-        raise PilcoUserError(
-            f"the {system.kind} {how}, one action per interval",
-            "control.hold",
-            "use control.hold: zero_order",
-        )
+        if hold != "zero_order":
+            raise PilcoUserError(
+                f"the {system.kind} {how}, one action per interval",
+                "control.hold",
+                "use control.hold: zero_order",
+            )
+        if delay > 0:
+            raise PilcoUserError(
+                f"the {system.kind} {how}, so the tool cannot delay its actions",
+                "control.delay",
+                "use control.delay: 0 (a real system's delay is in its measurements already)",
+            )
     return system
 
 

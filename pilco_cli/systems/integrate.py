@@ -106,6 +106,26 @@ def step(
     return x
 
 
+def delayed_step(
+    system: System,
+    params: Any,
+    state: np.ndarray,
+    previous: np.ndarray,
+    action: np.ndarray,
+    dt: float,
+    delay: float,
+) -> np.ndarray:
+    """One zero-order-hold interval whose decision ``action`` arrives ``delay`` seconds late:
+    ``previous`` acts over [0, delay), ``action`` over [delay, dt) (an actuation delay, 0 <=
+    delay < dt)."""
+    if not 0.0 <= delay < dt:
+        raise ValueError(f"the delay {delay} s must lie in [0, dt = {dt} s)")
+    x = np.asarray(state, dtype=np.float64)
+    if delay > 0:
+        x = step(system, params, x, previous, delay)
+    return step(system, params, x, action, dt - delay)
+
+
 class Rollouts(NamedTuple):
     """Simulated trajectories of a batch of B rollouts of ``steps`` control intervals.
 
@@ -135,13 +155,15 @@ def simulate(
     rng: np.random.Generator,
     abort: Callable[[np.ndarray], np.ndarray] | None = None,
     on_rollouts: Callable[[int, int], None] | None = None,
+    delay: float = 0.0,
 ) -> Rollouts:
     """Run B rollouts from true start states x0 (B, D) for ``steps`` intervals of length dt
     (the interaction of Algorithms 2 and 3; control signal of eq. 3.34 / 3.39).
 
     At each step t the controller sees ``observed_t = x_t + noise_std * rng.standard_normal((B,
     D))`` and returns decisions u_t (B, F). These act over [t, t+1] by the ``hold`` rule of the
-    module docstring: u_t held, or ramped from u_{t-1} (zero at t = 0) to u_t. A rollout for which
+    module docstring: u_t held, or ramped from u_{t-1} (zero at t = 0) to u_t; with a ``delay``
+    (zero-order hold only) u_{t-1} acts for its first ``delay`` seconds. A rollout for which
     ``abort(x) (B, D) -> (B,) bool`` is true for its start state or after a transition stops
     there. The controller always gets all B rows; stopped rows carry their last observation, and
     their decisions are discarded. The noise is drawn for all B rows at every step, so a rollout's
@@ -159,8 +181,10 @@ def simulate(
     noise = np.asarray(noise_std, dtype=np.float64)
     if noise.shape not in ((), (dim,)) or np.any(noise < 0):
         raise ValueError(f"noise_std must be a scalar or ({dim},) and not negative, got {noise}")
+    if delay and (hold != "zero_order" or system.discrete):
+        raise ValueError("an actuation delay needs zero-order hold of a continuous system")
     if isinstance(system, ExternalSystem):
-        if hold != "zero_order":
+        if hold != "zero_order" or delay:
             raise ValueError("an external system holds each action itself: zero_order only")
         driven = drive(system, params, x, controller, steps, dt, noise, rng, abort, on_rollouts)
         return Rollouts(*driven)
@@ -187,7 +211,9 @@ def simulate(
         if decision.shape != (batch, width):
             raise ValueError(f"controller returned shape {decision.shape}, not {(batch, width)}")
         u = decision[active]
-        if hold == "zero_order":
+        if delay:
+            x_next = delayed_step(system, params, x[active], previous[active], u, dt, delay)
+        elif hold == "zero_order":
             x_next = step(system, params, x[active], u, dt)
         else:
             x_next = step(system, params, x[active], previous[active], dt, hold, next_action=u)

@@ -27,7 +27,7 @@ from pilco_cli.errors import PilcoUserError
 from pilco_cli.systems import system_of
 from pilco_cli.systems.base import System
 from pilco_cli.systems.external import ExternalSystem, Pace, finite_numbers
-from pilco_cli.systems.integrate import step
+from pilco_cli.systems.integrate import delayed_step
 
 
 class SimulatedRig:
@@ -90,10 +90,9 @@ class SimulatedRig:
         if not finite_numbers(action, self.u_max.size):
             return {"error": f"act's action must be a list of {self.u_max.size} numbers"}
         u = np.clip(np.asarray(action, dtype=np.float64), -self.u_max, self.u_max)
-        x = self.state
-        if self.delay > 0:
-            x = step(self.system, self.params, x, self.previous, self.delay)
-        self.state = step(self.system, self.params, x, u, self.dt - self.delay)
+        self.state = delayed_step(
+            self.system, self.params, self.state, self.previous, u, self.dt, self.delay
+        )
         self.previous = u
         if self.realtime:
             self._pace.wait()
@@ -149,16 +148,20 @@ def serve_tcp(
                         pass  # the client went away or fell silent: wait for the next one
 
 
-def rig_factory(task: Any, *, delay: float, realtime: bool, seed: int | None) -> Callable[[], Any]:
+def rig_factory(
+    task: Any, *, delay: float | None, realtime: bool, seed: int | None
+) -> Callable[[], Any]:
     """A function that makes a fresh :class:`SimulatedRig` of ``task``'s simulated system
     (its parameters, dt, measurement noise as sensor noise, ``control.u_max`` as the motor's
-    limit, p(x_0) for a reset without a state). Its draws come from ``seed`` (default: the
-    task's) and the seed of each ``reset``."""
+    limit, ``delay`` (default: the task's ``control.delay``) as its actuation delay, p(x_0) for
+    a reset without a state). Its draws come from ``seed`` (default: the task's) and the seed of
+    each ``reset``."""
+    delay = task.control.delay if delay is None else delay
     if not 0.0 <= delay < task.dt:
         raise PilcoUserError(
             f"--delay {delay:g} s is not in [0, dt) = [0, {task.dt:g}) s", fix="use a shorter delay"
         )
-    system = system_of(task.system, task.control.hold)
+    system = system_of(task.system, task.control.hold)  # the rig delays actions itself
     if isinstance(system, ExternalSystem):
         raise PilcoUserError(
             f"the task's system ({task.system.kind}) is not one the tool simulates",
@@ -195,7 +198,7 @@ def serve(
     host: str,
     port: int,
     stdio: bool,
-    delay: float,
+    delay: float | None,
     realtime: bool,
     seed: int | None,
 ) -> None:
