@@ -7,16 +7,21 @@
 A thin layer over the command line, so that a benchmark is exactly what a user's sweep is:
 
 1. `pilco sweep TASK --seeds ... [--set ...] [--grid ...] --out benchmarks/scratch/sweeps/NAME`
-   (git-ignored run directories; the same command again resumes an unfinished sweep). With
-   `--keep-runs` the sweep lives in `benchmarks/results/NAME/sweep/` instead, to be committed
-   with the results (its status files, stop file and locks are git-ignored): a sweep that
-   outlasts a working session is resumed from a fresh clone by the same command;
+   (git-ignored run directories; the same command again resumes an unfinished sweep, in a later
+   working session too);
 2. `pilco report` of the sweep into `benchmarks/results/NAME/`: `summary.md`, `summary.json`
    (median, interquartile range, minimum and maximum over seeds, the report's row beside ours)
-   and `learning_curves.png`;
+   and `learning_curves.png`, and the sweep's manifest as `benchmarks/results/NAME/sweep/sweep.json`
+   (every run's numbers and stage times);
 3. `pilco report --animate` of the first complete seed's run into `benchmarks/results/NAME/seed-S/`
    (the figures of Figures 3.14-3.16, the run's learning curve and an animation, for a system
    the tool can draw).
+
+What is committed stays small (the README, "What a benchmark commits"): run directories are
+never committed while their sweep goes on, not after a search and not at the end of a session.
+With `--keep-runs` a finished sweep's run directories (no run pending or running) are copied
+once into `benchmarks/results/NAME/sweep/`, without their locks and status files; an unfinished
+sweep copies nothing and says so.
 
 `benchmarks/notes/NAME.md`, where it exists, is appended to `summary.md`: how the settings were
 chosen and what the seeds showed. NAME defaults to the task's name. Benchmarks committed before
@@ -58,16 +63,18 @@ def main() -> None:
     parser.add_argument(
         "--keep-runs",
         action="store_true",
-        help="keep the sweep's run directories under benchmarks/results/NAME/sweep/ (committed: "
-        "a sweep longer than a working session goes on in the next one; about 3 MB per "
-        "evaluated cart-pole run, its 1000 test rollouts included) instead of the git-ignored "
-        "benchmarks/scratch/sweeps/NAME/",
+        help="once the sweep has finished, copy its run directories into "
+        "benchmarks/results/NAME/sweep/ to be committed (about 3 MB per evaluated cart-pole "
+        "run, its 1000 test rollouts included); an unfinished sweep copies nothing",
     )
     args = parser.parse_args()
     from pilco_cli.spec import load_task
 
     name = args.name or load_task(args.task).name
-    sweep_dir = RESULTS / name / "sweep" if args.keep_runs else SWEEPS / name
+    sweep_dir = SWEEPS / name
+    kept = RESULTS / name / "sweep"
+    if args.report_only and not sweep_dir.exists() and (kept / "sweep.json").exists():
+        sweep_dir = kept  # a sweep whose runs were committed
     if not args.report_only:
         command = [
             "sweep",
@@ -87,8 +94,13 @@ def main() -> None:
         if code not in (0, 1):  # 1: a run failed, reported in the manifest and the report
             sys.exit(code)
     results = RESULTS / name
+    if args.keep_runs and sweep_dir != kept:
+        sweep_dir = keep_runs(sweep_dir, kept)
     if pilco("report", str(sweep_dir), "--out", str(results)) != 0:
         sys.exit(1)
+    if sweep_dir != kept:
+        kept.mkdir(parents=True, exist_ok=True)
+        shutil.copy2(sweep_dir / "sweep.json", kept / "sweep.json")
     manifest = json.loads((sweep_dir / "sweep.json").read_text())
     complete = [run for run in manifest["runs"] if run["state"] == "complete"]
     if complete:
@@ -103,6 +115,24 @@ def main() -> None:
         summary = results / "summary.md"
         text = summary.read_text().rstrip() + "\n\n" + notes.read_text().rstrip() + "\n"
         summary.write_text(text)
+
+
+def keep_runs(sweep_dir: Path, kept: Path) -> Path:
+    """Copy a finished sweep's directory to ``kept`` (to be committed) and return the directory
+    to report from: ``kept``, or ``sweep_dir`` itself while a run is pending or running."""
+    manifest = json.loads((sweep_dir / "sweep.json").read_text())
+    unfinished = [
+        run for run in manifest["runs"] if run["state"] in ("pending", "running", "interrupted")
+    ]
+    if unfinished:
+        print(
+            f"--keep-runs: {len(unfinished)} run(s) unfinished; nothing copied (run directories "
+            "are committed once, when their sweep has finished)"
+        )
+        return sweep_dir
+    shutil.rmtree(kept, ignore_errors=True)
+    shutil.copytree(sweep_dir, kept, ignore=shutil.ignore_patterns("status", ".stop", "*.lock"))
+    return kept
 
 
 if __name__ == "__main__":
