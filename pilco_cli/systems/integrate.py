@@ -181,10 +181,13 @@ def simulate(
     noise = np.asarray(noise_std, dtype=np.float64)
     if noise.shape not in ((), (dim,)) or np.any(noise < 0):
         raise ValueError(f"noise_std must be a scalar or ({dim},) and not negative, got {noise}")
-    if delay and (hold != "zero_order" or system.discrete):
-        raise ValueError("an actuation delay needs zero-order hold of a continuous system")
-    if isinstance(system, ExternalSystem):
-        if hold != "zero_order" or delay:
+    external = isinstance(system, ExternalSystem)
+    if delay and (hold != "zero_order" or system.discrete or external):
+        raise ValueError(
+            "an actuation delay needs zero-order hold of a continuous system the tool simulates"
+        )
+    if external:
+        if hold != "zero_order":
             raise ValueError("an external system holds each action itself: zero_order only")
         driven = drive(system, params, x, controller, steps, dt, noise, rng, abort, on_rollouts)
         return Rollouts(*driven)
