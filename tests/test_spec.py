@@ -97,7 +97,7 @@ ENVIRONMENT_TASKS = {"gym-pendulum", "mujoco-inverted-pendulum", "mujoco-inverte
 VARIANTS = {
     # The report's learning schedule, from which tasks/cartpole.yaml departs.
     "cartpole-report-settings": ("cartpole", {"name", "horizon", "optimizer", "stopping"}),
-    "cartpole-quadratic-cost": ("cartpole", {"name", "reproduces", "cost"}),
+    "cartpole-quadratic-cost": ("cartpole-report-settings", {"name", "reproduces", "cost"}),
     "cartpole-deterministic-model": ("cartpole", {"name", "reproduces", "model"}),
     "cartpole-deterministic-model-noise": ("cartpole-deterministic-model", {"name", "model"}),
     "cartpole-pegasus": ("cartpole", {"name", "reproduces", "propagation"}),
