@@ -18,10 +18,17 @@ A thin layer over the command line, so that a benchmark is exactly what a user's
    the tool can draw).
 
 What is committed stays small (the README, "What a benchmark commits"): run directories are
-never committed while their sweep goes on, not after a search and not at the end of a session.
-With `--keep-runs` a finished sweep's run directories (no run pending or running) are copied
-once into `benchmarks/results/NAME/sweep/`, without their locks and status files; an unfinished
-sweep copies nothing and says so.
+never committed after a search. With `--keep-runs` a finished sweep's run directories (no run
+pending or running) are copied once into `benchmarks/results/NAME/sweep/`, without their locks
+and status files; an unfinished sweep copies nothing and says so.
+
+A sweep longer than a working session, on a machine that may not be the next session's:
+`--save-progress` (after the sweep was stopped, `pkill -INT -f "cli sweep"`) copies its state as
+it is, every run directory with its last complete step, into `benchmarks/results/NAME/sweep/`,
+to be committed once at the session's end (a run not yet evaluated is a few hundred kB). The
+same benchmark command on a fresh checkout, whose scratch directory is absent, copies that state
+back and resumes it; once the sweep has finished the saved state is replaced by the final run
+directories, as with `--keep-runs`.
 
 `benchmarks/notes/NAME.md`, where it exists, is appended to `summary.md`: how the settings were
 chosen and what the seeds showed. NAME defaults to the task's name. Benchmarks committed before
@@ -61,6 +68,12 @@ def main() -> None:
         "--report-only", action="store_true", help="only write the report of the sweep as it is"
     )
     parser.add_argument(
+        "--save-progress",
+        action="store_true",
+        help="copy a stopped sweep's state (every run directory) into "
+        "benchmarks/results/NAME/sweep/ to be committed, for a later session to resume from",
+    )
+    parser.add_argument(
         "--keep-runs",
         action="store_true",
         help="once the sweep has finished, copy its run directories into "
@@ -73,8 +86,15 @@ def main() -> None:
     name = args.name or load_task(args.task).name
     sweep_dir = SWEEPS / name
     kept = RESULTS / name / "sweep"
+    if args.save_progress:
+        save_progress(sweep_dir, kept)
+        return
+    saved = not sweep_dir.exists() and holds_runs(kept)
     if args.report_only and not sweep_dir.exists() and (kept / "sweep.json").exists():
         sweep_dir = kept  # a sweep whose runs were committed
+    elif saved:
+        print(f"resuming from the state saved in {kept}")
+        shutil.copytree(kept, sweep_dir)
     if not args.report_only:
         command = [
             "sweep",
@@ -94,7 +114,7 @@ def main() -> None:
         if code not in (0, 1):  # 1: a run failed, reported in the manifest and the report
             sys.exit(code)
     results = RESULTS / name
-    if args.keep_runs and sweep_dir != kept:
+    if (args.keep_runs or holds_runs(kept)) and sweep_dir != kept:
         sweep_dir = keep_runs(sweep_dir, kept)
     if pilco("report", str(sweep_dir), "--out", str(results)) != 0:
         sys.exit(1)
@@ -115,6 +135,36 @@ def main() -> None:
         summary = results / "summary.md"
         text = summary.read_text().rstrip() + "\n\n" + notes.read_text().rstrip() + "\n"
         summary.write_text(text)
+
+
+def holds_runs(kept: Path) -> bool:
+    """Whether ``kept`` holds run directories besides the manifest (a saved or kept sweep)."""
+    if not (kept / "sweep.json").exists():
+        return False
+    manifest = json.loads((kept / "sweep.json").read_text())
+    return any((kept / run["directory"]).is_dir() for run in manifest["runs"])
+
+
+def save_progress(sweep_dir: Path, kept: Path) -> None:
+    """Copy the stopped sweep ``sweep_dir`` as it is into ``kept`` (module docstring); a sweep
+    with a run still running is refused (its files would be copied mid-write)."""
+    manifest = json.loads((sweep_dir / "sweep.json").read_text())
+    running = [
+        f"{run['variant']}/seed-{run['seed']}"
+        for run in manifest["runs"]
+        if run["state"] == "running"
+    ]
+    if running:
+        sys.exit(
+            f"--save-progress: {', '.join(running)} still running; stop the sweep first "
+            '(pkill -INT -f "cli sweep"), then save'
+        )
+    shutil.rmtree(kept, ignore_errors=True)
+    shutil.copytree(sweep_dir, kept, ignore=shutil.ignore_patterns("status", ".stop", "*.lock"))
+    size = sum(path.stat().st_size for path in kept.rglob("*") if path.is_file())
+    states = [run["state"] for run in manifest["runs"]]
+    counts = ", ".join(f"{states.count(state)} {state}" for state in sorted(set(states)))
+    print(f"saved {kept} ({size / 1e6:.1f} MB; runs: {counts}); commit it")
 
 
 def keep_runs(sweep_dir: Path, kept: Path) -> Path:
