@@ -31,7 +31,12 @@ from pilco_cli.spec import dump_task, load_task
 from pilco_cli.store import RunDirectory
 from pilco_cli.sweep.manifest import COMPLETE, FAILED, Manifest, read_manifest
 from pilco_cli.sweep.plan import parse_grid, parse_seeds, resolve_variants, variant_name
-from pilco_cli.sweep.summary import statistics, step_curves, success_mark_after
+from pilco_cli.sweep.summary import (
+    statistics,
+    step_curves,
+    success_mark_after,
+    training_seconds,
+)
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / "tests"))
@@ -228,14 +233,34 @@ def test_sweep_report_statistics_are_those_of_the_run_files(swept, capsys) -> No
             assert stats["median"] == pytest.approx(np.median(values))
             assert stats["q25"] == pytest.approx(np.quantile(values, 0.25))
             assert stats["min"] == pytest.approx(min(values))
-        marks = []
+        marks, training_marks = [], []
         for seed in (0, 1):
             with RunDirectory.open(base / "sweep" / variant / f"seed-{seed}") as run:
-                marks.append(success_mark_after(run.evaluation_curve()))
-        stats = data["variants"][variant]["success_mark_after_s"]
-        assert stats["n"] == 2 and stats["max"] == (
-            "never" if None in marks else pytest.approx(max(marks))
-        )
+                curve = run.evaluation_curve()
+                marks.append(success_mark_after(curve))
+                # independently: the stage times of the searches up to the first 95 % policy
+                reached = [
+                    k
+                    for k, rate in zip(curve.search, curve.success_rate, strict=True)
+                    if rate >= 0.95
+                ]
+                training_marks.append(
+                    None
+                    if not reached
+                    else sum(
+                        s.gp_fit_seconds + s.policy_search_seconds + s.prediction_seconds
+                        for s in run.search_summaries()
+                        if s.search <= reached[0]
+                    )
+                )
+        for key, values in (
+            ("success_mark_after_s", marks),
+            ("success_mark_training_s", training_marks),
+        ):
+            stats = data["variants"][variant][key]
+            assert stats["n"] == 2 and stats["max"] == (
+                "never" if None in values else pytest.approx(max(values))
+            )
     assert data["reproduces"] == "3.2"
     assert "Table 3.2" in (report / "summary.md").read_text()
     assert [r["state"] for r in data["incomplete"]] == [FAILED, FAILED]
@@ -257,6 +282,22 @@ def test_95_percent_success_after_is_the_first_curve_entry_that_reaches_it() -> 
     assert success_mark_after(curve([0.5, 0.9])) is None
     assert success_mark_after(curve([np.nan, np.nan])) is None  # a task without success rate
     assert success_mark_after(None) is None
+
+
+def test_training_seconds_sum_the_stages_of_every_search_up_to_each() -> None:
+    from types import SimpleNamespace
+
+    def summary(search: int, fit: float, policy: float, prediction: float):
+        return SimpleNamespace(
+            search=search,
+            gp_fit_seconds=fit,
+            policy_search_seconds=policy,
+            prediction_seconds=prediction,
+        )
+
+    spent = training_seconds([summary(1, 2.0, 10.0, 0.5), summary(0, 1.0, 5.0, 0.25)])
+    assert spent == {0: 6.25, 1: 18.75}  # in search order, whatever the order given
+    assert training_seconds([]) == {}
 
 
 def test_a_manifest_of_an_earlier_version_describes_the_same_sweep() -> None:

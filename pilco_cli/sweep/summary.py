@@ -16,7 +16,13 @@ manifest (the worker's clock, summed over the attempts of a resumed run), and wr
 - ``learning_curves.png``: success rate (and failure rate) against interaction time, the median
   and interquartile band over seeds per variant. A seed's curve is a step function: at
   interaction t it is the rate of the policy learned from the most experience up to t, and after
-  its last search it keeps its last value.
+  its last search it keeps its last value. A second row draws the same rates against training
+  time: the computation of the searches up to the policy's (GP fits, policy searches and their
+  predictions, summed from the run's search records), so that variants of different cost (a
+  sampled propagation against moment matching, say) compare at equal computation. "95 %
+  success after training" is that time for the first policy that reached 95 %. Variants of one
+  sweep run side by side (every variant of a seed before the next seed), under the same load;
+  training times of different sweeps compare only where their machines' loads did.
 """
 
 from __future__ import annotations
@@ -39,6 +45,7 @@ METRICS = (
     ("total_interaction_s", "total interaction (s)", "seconds"),
     ("learned_after_s", "learned after (s)", "seconds"),
     ("success_mark_after_s", "95 % success after (s)", "seconds"),
+    ("success_mark_training_s", "95 % success after training (s)", "seconds"),
     ("V_predicted", "V predicted", "number"),
     ("V_empirical", "V empirical", "number"),
     ("train_wall_s", "training wall time (s)", "seconds"),
@@ -88,22 +95,46 @@ def collect_runs(sweep_dir: Path, manifest: Manifest) -> list[dict[str, Any]]:
         with RunDirectory.open(sweep_dir / entry.directory) as run:
             summary = dict(run.evaluation().summary)
             curve = run.evaluation_curve()
+            training = training_seconds(run.search_summaries())
+        training_s = None
+        if curve is not None:
+            training_s = np.array([training.get(int(k), np.nan) for k in curve.search])
         summary["train_wall_s"] = (entry.result or {}).get("train_wall_s")
         summary["success_mark_after_s"] = success_mark_after(curve)
+        summary["success_mark_training_s"] = success_mark_after(curve, along=training_s)
         runs.append(
-            {"variant": entry.variant, "seed": entry.seed, "summary": summary, "curve": curve}
+            {
+                "variant": entry.variant,
+                "seed": entry.seed,
+                "summary": summary,
+                "curve": curve,
+                "training_s": training_s,
+            }
         )
     return runs
 
 
-def success_mark_after(curve, mark: float = SUCCESS_MARK) -> float | None:
+def training_seconds(summaries) -> dict[int, float]:
+    """Per search index: the computation spent up to and including that search (its GP fit,
+    policy search and prediction, and those of every earlier search), in seconds."""
+    total, spent = 0.0, {}
+    for summary in sorted(summaries, key=lambda s: s.search):
+        total += summary.gp_fit_seconds + summary.policy_search_seconds
+        total += summary.prediction_seconds
+        spent[int(summary.search)] = total
+    return spent
+
+
+def success_mark_after(curve, mark: float = SUCCESS_MARK, along=None) -> float | None:
     """The interaction time the first policy with a tested success rate of at least ``mark``
     learned from (the learning curve's entry), or None: no search reached it, or the run has no
-    curve or no success rate."""
+    curve or no success rate. ``along``: another axis per curve entry to read it from (the
+    training time)."""
     if curve is None:
         return None
+    axis = np.asarray(curve.interaction_s if along is None else along, dtype=float)
     reached = np.flatnonzero(np.asarray(curve.success_rate, dtype=float) >= mark)
-    return float(np.asarray(curve.interaction_s)[reached[0]]) if reached.size else None
+    return float(axis[reached[0]]) if reached.size else None
 
 
 def variant_statistics(runs: list[dict[str, Any]], variant: str) -> dict[str, Any]:
@@ -159,40 +190,54 @@ def _reference_cell(table: dict[str, Any], key: str, kind: str) -> str:
 
 def plot_learning_curves(by_variant: dict[str, list[dict[str, Any]]], path: Path) -> None:
     """Median and interquartile band over seeds of success and failure rate against
-    interaction time, one colour per variant (module docstring)."""
+    interaction time (top) and training time (bottom), one colour per variant (module
+    docstring)."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharex=True)
+    fig, axes = plt.subplots(2, 2, figsize=(11, 8.2), sharex="row")
     for colour, (variant, runs) in zip(plt.cm.tab10.colors, by_variant.items(), strict=False):
-        curves = [r["curve"] for r in runs if r["curve"] is not None]
-        if not curves:
+        with_curve = [r for r in runs if r["curve"] is not None]
+        if not with_curve:
             continue
-        grid = np.unique(np.concatenate([np.asarray(c.interaction_s) for c in curves]))
-        for ax, field in zip(axes, ("success_rate", "failure_rate"), strict=True):
-            table = step_curves(
-                [(np.asarray(c.interaction_s), np.asarray(getattr(c, field))) for c in curves],
-                grid,
-            )
-            counted = np.sum(~np.isnan(table), axis=0)
-            keep = counted > 0
-            with np.errstate(all="ignore"):
-                low, mid, high = np.nanquantile(table[:, keep], [0.25, 0.5, 0.75], axis=0)
-            label = f"{variant} (median of {len(curves)} seeds, IQR band)"
-            ax.step(grid[keep], 100 * mid, where="post", color=colour, lw=2, label=label)
-            ax.fill_between(
-                grid[keep], 100 * low, 100 * high, step="post", color=colour, alpha=0.2, lw=0
-            )
-    for ax, what in zip(axes, ("success", "failure"), strict=True):
-        ax.set_xlabel("interaction time (s)")
-        ax.set_ylabel(f"{what} rate (%)")
-        ax.set_ylim(-2, 102)
-        ax.grid(alpha=0.3)
-    axes[0].set_title("Success of each search's policy over seeds")
-    axes[1].set_title("Failure of each search's policy over seeds")
-    axes[0].legend(loc="lower right", fontsize=8, frameon=False)
+        label = f"{variant} (median of {len(with_curve)} seeds, IQR band)"
+        for row, axis_of in enumerate(
+            (lambda r: r["curve"].interaction_s, lambda r: r["training_s"])
+        ):
+            axes_values = [np.asarray(axis_of(r), dtype=float) for r in with_curve]
+            grid = np.unique(np.concatenate(axes_values))
+            grid = grid[np.isfinite(grid)]
+            for ax, field in zip(axes[row], ("success_rate", "failure_rate"), strict=True):
+                table = step_curves(
+                    [
+                        (values, np.asarray(getattr(r["curve"], field)))
+                        for values, r in zip(axes_values, with_curve, strict=True)
+                    ],
+                    grid,
+                )
+                keep = np.sum(~np.isnan(table), axis=0) > 0
+                if not keep.any():
+                    continue
+                with np.errstate(all="ignore"):
+                    low, mid, high = np.nanquantile(table[:, keep], [0.25, 0.5, 0.75], axis=0)
+                ax.step(grid[keep], 100 * mid, where="post", color=colour, lw=2, label=label)
+                ax.fill_between(
+                    grid[keep], 100 * low, 100 * high, step="post", color=colour, alpha=0.2, lw=0
+                )
+    for row, axis_name in enumerate(("interaction time (s)", "training time (s)")):
+        for ax, what in zip(axes[row], ("success", "failure"), strict=True):
+            ax.set_xlabel(axis_name)
+            if row == 1:  # variants may differ in cost by orders of magnitude
+                ax.set_xscale("log")
+            ax.set_ylabel(f"{what} rate (%)")
+            ax.set_ylim(-2, 102)
+            ax.grid(alpha=0.3)
+    axes[0, 0].set_title("Success of each search's policy over seeds")
+    axes[0, 1].set_title("Failure of each search's policy over seeds")
+    axes[1, 0].set_title("The same against the computation spent (log scale)")
+    axes[0, 0].legend(loc="lower right", fontsize=8, frameon=False)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
