@@ -19,8 +19,7 @@ Definitions used for the table rows (Tables 3.2-3.12):
 - learned after (the report's notion, Fig. 3.16: "the error bars at the end of the trajectories
   are negligible and do not increase when the prediction horizon increases"): the first policy
   search j such that every search k >= j predicts, at the end of its horizon, a cost mean below
-  the task's ``grow_below`` and a 2-sigma error bar of at most
-  :data:`pilco_cli.learn.stopping.NEGLIGIBLE_ERROR_BAR`. It is
+  the task's ``grow_below`` and a 2-sigma error bar of at most its ``stopping.error_bar``. It is
   reported as the interaction time of the data that search was trained on and the number of
   trials in it (random ones included, as footnote 29 counts them);
 - first trial from which every trial succeeds: the first learning rollout from which all later

@@ -20,7 +20,12 @@ from test_learn import _cheap_task
 
 from pilco_cli.cli import EXIT_BAD_INPUT, main
 from pilco_cli.context import run_context
-from pilco_cli.learn.stopping import learned_search, predicts_success, stopping_search
+from pilco_cli.learn.stopping import (
+    learned_search,
+    prediction_succeeds,
+    predicts_success,
+    stopping_search,
+)
 from pilco_cli.spec import updated_task
 from pilco_cli.store import RunDirectory
 
@@ -125,6 +130,15 @@ def test_each_condition_of_the_rule_is_needed(stopped) -> None:
     wide = [*summaries[:-1], summaries[-1]._replace(final_cost_std=0.03)]
     assert rule(2, summaries=wide) is None
     assert learned_search(context.task, wide) is None
+    # ... unless the task's stopping.error_bar is wider than that error bar (0.06 > 2 x 0.03).
+    loose = updated_task(
+        context.task, {"stopping.successful_trials": 2, "stopping.error_bar": 0.07}
+    )
+    loose_context = dataclasses.replace(context, task=loose)
+    assert stopping_search(loose_context, wide, rollouts) == last
+    assert learned_search(loose, wide) is not None
+    assert not prediction_succeeds(loose, 0.01, 0.036)  # 2 sigma = 0.072 > 0.07
+    assert prediction_succeeds(loose, 0.01, 0.034) and not prediction_succeeds(loose, 0.25, 0.0)
     run.close()
 
 

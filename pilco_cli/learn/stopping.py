@@ -4,9 +4,9 @@ Both judge only what a real system would give: the model's predictions and the t
 states, never test rollouts.
 
 - A search *predicts success* when its prediction at the end of its horizon has an expected cost
-  below the task's ``horizon.grow_below`` and a 2-sigma error bar of at most
-  :data:`NEGLIGIBLE_ERROR_BAR` (Fig. 3.16: "the error bars at the end of the trajectories are
-  negligible").
+  below the task's ``horizon.grow_below`` and a 2-sigma error bar of at most its
+  ``stopping.error_bar`` (0.05 by default; Fig. 3.16: "the error bars at the end of the
+  trajectories are negligible").
 - "Learned after" (:func:`learned_search`): the first search from which every search predicts
   success (the report's notion; reported by ``pilco evaluate``).
 - The stopping rule (:func:`stopping_search`, the task's ``stopping.successful_trials`` = k): a
@@ -36,8 +36,6 @@ from pilco_cli.interaction import rollouts_succeeded
 from pilco_cli.record import RolloutRecord, SearchSummary
 from pilco_cli.spec import Task
 
-NEGLIGIBLE_ERROR_BAR = 0.05
-
 
 def predicts_success(task: Task, summary: SearchSummary) -> bool:
     """Whether the search's prediction at its horizon is a success with a negligible error bar."""
@@ -49,7 +47,7 @@ def prediction_succeeds(task: Task, final_cost_mean: float, final_cost_std: floa
     success with a negligible error bar (module docstring)."""
     return (
         float(final_cost_mean) < task.horizon.grow_below
-        and 2.0 * float(final_cost_std) <= NEGLIGIBLE_ERROR_BAR
+        and 2.0 * float(final_cost_std) <= task.stopping.error_bar
     )
 
 

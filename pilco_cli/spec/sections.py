@@ -386,7 +386,8 @@ class OptimizerSpec(SpecModel):
         description="When start_spread takes effect. 'first_search': in every search. "
         "'predicted_success': the searches optimise on p(x_0) itself until one predicts "
         "success at the maximum horizon (expected cost at the horizon below "
-        "horizon.grow_below, 2-sigma error bar at most 0.05); that search then continues from "
+        "horizon.grow_below, 2-sigma error bar at most stopping.error_bar); that search then "
+        "continues from "
         "its policy with the spread (same model, no extra trial). If the continued policy "
         "still predicts success on p(x_0), it is kept and every later search uses the spread; "
         "otherwise the search keeps its policy and the next search tries again (the stopping "
@@ -413,7 +414,8 @@ class StoppingSpec(SpecModel):
         description="End the run after the trial of a policy search once this many searches in "
         "a row each ran at the maximum horizon (from the last start distribution), predicted "
         "success there (expected cost at the horizon below horizon.grow_below, 2-sigma error "
-        "bar at most 0.05) and had a trial on the system that succeeded by its last measured "
+        "bar at most stopping.error_bar) and had a trial on the system that succeeded by its "
+        "last measured "
         "state (not aborted; within evaluation.success_distance where the task has one); "
         "policy_searches is then the upper bound. Needs evaluation.success_distance or an "
         "evaluation.abort. null: every policy search runs.",
@@ -430,9 +432,20 @@ class StoppingSpec(SpecModel):
         False,
         description="Also require of each counted search that its policy, predicted by its "
         "model from p(x_0) over the test's duration (evaluation.duration), ends in success "
-        "there too (expected cost below horizon.grow_below, 2-sigma error bar at most 0.05): a "
+        "there too (expected cost below horizon.grow_below, 2-sigma error bar at most "
+        "stopping.error_bar): a "
         "policy searched over a horizon shorter than the test can hold the target at T and "
         "drift away after it. Costs one longer prediction per search.",
+    )
+    error_bar: PositiveNumber = spec_field(
+        0.05,
+        description="The largest 2-sigma error bar of the expected cost at the end of a "
+        "prediction that counts as negligible, wherever a prediction must succeed (with its "
+        "expected cost below horizon.grow_below): the report's 'learned after' (Fig. 3.16), "
+        "this rule, predicted_through_test and optimizer.start_spread_from: predicted_success. "
+        "The default suits a cost width of the target's size; a cost narrower than the "
+        "spread the model predicts at the target (the hardware cart-pole's 7 cm) needs a larger "
+        "bar.",
     )
 
 
