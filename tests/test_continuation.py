@@ -183,3 +183,28 @@ def test_no_continuation_where_the_environment_draws_its_own_starts(tmp_path: Pa
     )
     with pytest.raises(PilcoUserError, match="draws its own start states"):
         load_task(path)
+
+
+def test_the_benchmark_tests_each_run_of_a_sweep_from_a_stage(staged, tmp_path: Path) -> None:
+    """benchmarks/evaluate_start.py: one row per complete run, the CLI's own numbers."""
+    import shutil
+    import sys
+
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import evaluate_start
+
+    _, run_path = staged
+    sweep = tmp_path / "sweep"
+    shutil.copytree(run_path, sweep / "base" / "seed-0")
+    runs = [
+        {"variant": "base", "seed": 0, "state": "complete", "directory": "base/seed-0"},
+        {"variant": "base", "seed": 1, "state": "interrupted", "directory": "base/seed-1"},
+    ]
+    (sweep / "sweep.json").write_text(json.dumps({"runs": runs}))
+    rows = evaluate_start.sweep_rows(sweep, "far", rollouts=5)
+    direct = evaluate_start.evaluate_from(run_path, "far", rollouts=5)
+    assert [(row["variant"], row["seed"]) for row in rows] == [("base", 0)]
+    assert {key: rows[0][key] for key in direct} == direct and direct["start"] == "far"
+    text = evaluate_start.markdown(rows, "far")
+    assert f"| base | 0 | 5 | {100 * direct['success_rate']:.1f} % |" in text
+    assert "base, 1 seeds: success median" in text
