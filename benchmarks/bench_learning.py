@@ -27,8 +27,9 @@ A sweep longer than a working session, on a machine that may not be the next ses
 it is, every run directory with its last complete step, into `benchmarks/results/NAME/sweep/`,
 to be committed once at the session's end (a run not yet evaluated is a few hundred kB). The
 same benchmark command on a fresh checkout, whose scratch directory is absent, copies that state
-back and resumes it; once the sweep has finished the saved state is replaced by the final run
-directories, as with `--keep-runs`.
+back and resumes it; while the sweep is unfinished the saved state stays as committed, and once
+it has finished the saved state is replaced by the manifest alone (with `--keep-runs`, by the
+final run directories).
 
 `benchmarks/notes/NAME.md`, where it exists, is appended to `summary.md`: how the settings were
 chosen and what the seeds showed. NAME defaults to the task's name. Benchmarks committed before
@@ -114,13 +115,9 @@ def main() -> None:
         if code not in (0, 1):  # 1: a run failed, reported in the manifest and the report
             sys.exit(code)
     results = RESULTS / name
-    if (args.keep_runs or holds_runs(kept)) and sweep_dir != kept:
-        sweep_dir = keep_runs(sweep_dir, kept)
+    sweep_dir = settle_kept(sweep_dir, kept, args.keep_runs)
     if pilco("report", str(sweep_dir), "--out", str(results)) != 0:
         sys.exit(1)
-    if sweep_dir != kept:
-        kept.mkdir(parents=True, exist_ok=True)
-        shutil.copy2(sweep_dir / "sweep.json", kept / "sweep.json")
     manifest = json.loads((sweep_dir / "sweep.json").read_text())
     complete = [run for run in manifest["runs"] if run["state"] == "complete"]
     if complete:
@@ -137,6 +134,9 @@ def main() -> None:
         summary.write_text(text)
 
 
+KEPT_IGNORED = ("status", ".stop", "*.lock")  # a sweep's live files, never committed
+
+
 def holds_runs(kept: Path) -> bool:
     """Whether ``kept`` holds run directories besides the manifest (a saved or kept sweep)."""
     if not (kept / "sweep.json").exists():
@@ -145,44 +145,92 @@ def holds_runs(kept: Path) -> bool:
     return any((kept / run["directory"]).is_dir() for run in manifest["runs"])
 
 
-def save_progress(sweep_dir: Path, kept: Path) -> None:
-    """Copy the stopped sweep ``sweep_dir`` as it is into ``kept`` (module docstring); a sweep
-    with a run still running is refused (its files would be copied mid-write)."""
+def unfinished_runs(sweep_dir: Path) -> list[str]:
+    """The runs of the sweep's manifest that are pending, running or interrupted."""
     manifest = json.loads((sweep_dir / "sweep.json").read_text())
-    running = [
+    return [
         f"{run['variant']}/seed-{run['seed']}"
         for run in manifest["runs"]
-        if run["state"] == "running"
+        if run["state"] in ("pending", "running", "interrupted")
     ]
-    if running:
-        sys.exit(
-            f"--save-progress: {', '.join(running)} still running; stop the sweep first "
-            '(pkill -INT -f "cli sweep"), then save'
+
+
+def _copy_sweep(sweep_dir: Path, kept: Path) -> None:
+    shutil.rmtree(kept, ignore_errors=True)
+    shutil.copytree(sweep_dir, kept, ignore=shutil.ignore_patterns(*KEPT_IGNORED))
+
+
+def settle_kept(sweep_dir: Path, kept: Path, keep: bool) -> Path:
+    """Bring ``kept`` (``benchmarks/results/NAME/sweep/``, committed) up to date after a sweep
+    command, and return the directory to report from:
+
+    - a finished sweep: with ``keep`` (``--keep-runs``) a copy of it, run directories and all;
+      otherwise its manifest alone, which replaces a state saved by ``--save-progress``;
+    - an unfinished one: a saved state stays as it was committed (``--save-progress`` replaces
+      it once the sweep is stopped), else the manifest alone; ``keep`` copies nothing.
+    """
+    if sweep_dir == kept:
+        return kept
+    unfinished = unfinished_runs(sweep_dir)
+    if not unfinished and keep:
+        _copy_sweep(sweep_dir, kept)
+        return kept
+    if unfinished and holds_runs(kept):
+        print(
+            f"{len(unfinished)} run(s) unfinished; the state saved in {kept} is left as it "
+            "was (stop the sweep and run --save-progress to replace it)"
+        )
+        return sweep_dir
+    if unfinished and keep:
+        print(
+            f"--keep-runs: {len(unfinished)} run(s) unfinished; nothing copied (run "
+            "directories are committed once, when their sweep has finished)"
         )
     shutil.rmtree(kept, ignore_errors=True)
-    shutil.copytree(sweep_dir, kept, ignore=shutil.ignore_patterns("status", ".stop", "*.lock"))
+    kept.mkdir(parents=True)
+    shutil.copy2(sweep_dir / "sweep.json", kept / "sweep.json")
+    return sweep_dir
+
+
+def busy(sweep_dir: Path) -> list[str]:
+    """What is still writing to the sweep: a live ``pilco sweep`` driver of it, and the runs
+    whose write lock (``run.lock``, an flock) is held."""
+    import fcntl
+
+    found = []
+    driver = subprocess.run(
+        ["pgrep", "-f", f"cli sweep .*--out {sweep_dir}"], capture_output=True, text=True
+    )
+    if driver.stdout.strip():
+        found.append(f"the sweep's driver (pid {driver.stdout.split()[0]})")
+    for lock in sorted(sweep_dir.glob("*/seed-*/run.lock")):
+        with open(lock, "a+") as handle:
+            try:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)
+            except BlockingIOError:
+                found.append(str(lock.parent.relative_to(sweep_dir)))
+            else:
+                fcntl.flock(handle.fileno(), fcntl.LOCK_UN)
+    return found
+
+
+def save_progress(sweep_dir: Path, kept: Path) -> None:
+    """Copy the stopped sweep ``sweep_dir`` as it is into ``kept`` (module docstring); a sweep
+    that is still being written (:func:`busy`) is refused, its files would be copied mid-write."""
+    if not (sweep_dir / "sweep.json").exists():
+        sys.exit(f"--save-progress: no sweep in {sweep_dir}")
+    writing = busy(sweep_dir)
+    if writing:
+        sys.exit(
+            f"--save-progress: {', '.join(writing)} still running; stop the sweep first "
+            '(pkill -INT -f "cli sweep"), then save'
+        )
+    _copy_sweep(sweep_dir, kept)
     size = sum(path.stat().st_size for path in kept.rglob("*") if path.is_file())
+    manifest = json.loads((kept / "sweep.json").read_text())
     states = [run["state"] for run in manifest["runs"]]
     counts = ", ".join(f"{states.count(state)} {state}" for state in sorted(set(states)))
     print(f"saved {kept} ({size / 1e6:.1f} MB; runs: {counts}); commit it")
-
-
-def keep_runs(sweep_dir: Path, kept: Path) -> Path:
-    """Copy a finished sweep's directory to ``kept`` (to be committed) and return the directory
-    to report from: ``kept``, or ``sweep_dir`` itself while a run is pending or running."""
-    manifest = json.loads((sweep_dir / "sweep.json").read_text())
-    unfinished = [
-        run for run in manifest["runs"] if run["state"] in ("pending", "running", "interrupted")
-    ]
-    if unfinished:
-        print(
-            f"--keep-runs: {len(unfinished)} run(s) unfinished; nothing copied (run directories "
-            "are committed once, when their sweep has finished)"
-        )
-        return sweep_dir
-    shutil.rmtree(kept, ignore_errors=True)
-    shutil.copytree(sweep_dir, kept, ignore=shutil.ignore_patterns("status", ".stop", "*.lock"))
-    return kept
 
 
 if __name__ == "__main__":

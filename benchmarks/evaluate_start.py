@@ -26,7 +26,9 @@ def evaluate_from(run_dir: Path, start: str, rollouts: int | None) -> dict:
     command = [sys.executable, "-m", "pilco_cli.cli", "evaluate", str(run_dir), "--start", start]
     if rollouts is not None:
         command += ["--rollouts", str(rollouts)]
-    done = subprocess.run([*command, "--json"], capture_output=True, text=True, check=True)
+    done = subprocess.run([*command, "--json"], capture_output=True, text=True)
+    if done.returncode != 0:
+        sys.exit(f"{' '.join(command)}: exit {done.returncode}\n{done.stderr.strip()}")
     return json.loads(done.stdout)
 
 
@@ -50,13 +52,16 @@ def markdown(rows: list[dict], start: str) -> str:
         "| --- | --- | --- | --- | --- |",
     ]
     for row in rows:
+        success = "n/a" if row["success_rate"] is None else f"{100 * row['success_rate']:.1f} %"
         lines.append(
-            f"| {row['variant']} | {row['seed']} | {row['rollouts']} | "
-            f"{100 * row['success_rate']:.1f} % | {100 * row['failure_rate']:.1f} % |"
+            f"| {row['variant']} | {row['seed']} | {row['rollouts']} | {success} | "
+            f"{100 * row['failure_rate']:.1f} % |"
         )
     lines.append("")
     for variant in dict.fromkeys(row["variant"] for row in rows):
         chosen = [row for row in rows if row["variant"] == variant]
+        if any(row["success_rate"] is None for row in chosen):  # no notion of success
+            continue
         success = np.array([row["success_rate"] for row in chosen])
         failure = np.array([row["failure_rate"] for row in chosen])
         lines.append(

@@ -185,7 +185,9 @@ def test_no_continuation_where_the_environment_draws_its_own_starts(tmp_path: Pa
         load_task(path)
 
 
-def test_the_benchmark_tests_each_run_of_a_sweep_from_a_stage(staged, tmp_path: Path) -> None:
+def test_the_benchmark_tests_each_run_of_a_sweep_from_a_stage(
+    staged, tmp_path: Path, capsys
+) -> None:
     """benchmarks/evaluate_start.py: one row per complete run, the CLI's own numbers."""
     import shutil
     import sys
@@ -202,8 +204,10 @@ def test_the_benchmark_tests_each_run_of_a_sweep_from_a_stage(staged, tmp_path: 
     ]
     (sweep / "sweep.json").write_text(json.dumps({"runs": runs}))
     rows = evaluate_start.sweep_rows(sweep, "far", rollouts=5)
-    direct = evaluate_start.evaluate_from(run_path, "far", rollouts=5)
     assert [(row["variant"], row["seed"]) for row in rows] == [("base", 0)]
+    capsys.readouterr()
+    assert main(["evaluate", str(run_path), "--rollouts", "5", "--start", "far", "--json"]) == 0
+    direct = json.loads(capsys.readouterr().out)  # the command line in this process
     assert {key: rows[0][key] for key in direct} == direct and direct["start"] == "far"
     text = evaluate_start.markdown(rows, "far")
     assert f"| base | 0 | 5 | {100 * direct['success_rate']:.1f} % |" in text

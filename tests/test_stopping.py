@@ -130,7 +130,7 @@ def test_each_condition_of_the_rule_is_needed(stopped) -> None:
     wide = [*summaries[:-1], summaries[-1]._replace(final_cost_std=0.03)]
     assert rule(2, summaries=wide) is None
     assert learned_search(context.task, wide) is None
-    # ... unless the task's stopping.error_bar is wider than that error bar (0.06 > 2 x 0.03).
+    # ... unless the task's stopping.error_bar is wider (0.07 > 0.06 = 2 x 0.03).
     loose = updated_task(
         context.task, {"stopping.successful_trials": 2, "stopping.error_bar": 0.07}
     )

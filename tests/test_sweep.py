@@ -282,6 +282,11 @@ def test_95_percent_success_after_is_the_first_curve_entry_that_reaches_it() -> 
     assert success_mark_after(curve([0.5, 0.9])) is None
     assert success_mark_after(curve([np.nan, np.nan])) is None  # a task without success rate
     assert success_mark_after(None) is None
+    # read off another axis per entry (the training time): the same entry's value
+    training = np.array([10.0, 30.0, 35.0, 80.0])
+    assert success_mark_after(curve([0.1, 0.96, 0.9, 0.99]), along=training) == 30.0
+    assert success_mark_after(curve([0.1, 0.5, 0.9, 0.99]), along=training) == 80.0
+    assert success_mark_after(curve([0.1, 0.5, 0.9, 0.9]), along=training) is None
 
 
 def test_training_seconds_sum_the_stages_of_every_search_up_to_each() -> None:

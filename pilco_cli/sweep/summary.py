@@ -9,7 +9,8 @@ manifest (the worker's clock, summed over the attempts of a resumed run), and wr
   interquartile range (25th-75th percentile), minimum and maximum of the success and failure
   rates, the interaction time (before the tested policy, and in all), "learned after", "95 %
   success after" (the interaction the first policy whose tested success on the learning curve
-  reached 95 % learned from), the predicted and empirical V and the training wall time; a seed
+  reached 95 % learned from) and "95 % success after training" (the training time spent up to
+  that policy, below), the predicted and empirical V and the training wall time; a seed
   that never learned or never reached 95 % counts as "never" (+inf) there. Where the task
   names the report's table it reproduces (``reproduces``), the table's row stands beside ours.
   The runs that are not complete are listed with their state;
@@ -85,7 +86,8 @@ def _finite(value: float) -> float | str:
 
 def collect_runs(sweep_dir: Path, manifest: Manifest) -> list[dict[str, Any]]:
     """Every complete run of the sweep: variant, seed, evaluation summary (from its run file),
-    training wall time (from the manifest) and learning curve (None if it has none)."""
+    training wall time (from the manifest), learning curve (None if it has none) and
+    ``training_s``, the training time up to each curve entry's search (None without a curve)."""
     from pilco_cli.store import RunDirectory
 
     runs = []
@@ -98,7 +100,7 @@ def collect_runs(sweep_dir: Path, manifest: Manifest) -> list[dict[str, Any]]:
             training = training_seconds(run.search_summaries())
         training_s = None
         if curve is not None:
-            training_s = np.array([training.get(int(k), np.nan) for k in curve.search])
+            training_s = np.array([training[int(k)] for k in curve.search])
         summary["train_wall_s"] = (entry.result or {}).get("train_wall_s")
         summary["success_mark_after_s"] = success_mark_after(curve)
         summary["success_mark_training_s"] = success_mark_after(curve, along=training_s)
