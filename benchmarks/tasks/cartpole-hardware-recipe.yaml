@@ -7,6 +7,14 @@ extends: ../../tasks/cartpole-hardware.yaml
 name: cartpole-hardware-recipe
 reproduces: null   # an experiment: Table 3.6 is the task's
 policy_searches: 15  # an upper bound: the rule ends a run once it has learned
+model:
+  # The full GP throughout (at most 2 x 25 + 15 x 25 = 425 points; the 25-step objective costs
+  # ~0.2 s there). With the default FITC from 250 points and 250 inducing inputs, a first pilot
+  # of this file (seed 1, search 9, n = 275) predicted its held 99 % policy to fall (V 14.3,
+  # cost at T 0.93), where the full GP with the same hyperparameters predicted success (V 9.25,
+  # cost at T 0.15; the simulator: V 6.9), and the stopping rule's count broke
+  # (benchmarks/diagnose_model.py).
+  sparse: {threshold: 1000}
 optimizer:
   policy_restarts: 1
   start_spread: 1.5
