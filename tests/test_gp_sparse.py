@@ -259,6 +259,24 @@ def test_fit_sparse_stages_never_increase_the_nlml_and_are_reproducible():
     assert warm.nlml <= model.nlml
 
 
+def test_without_location_iterations_the_inducing_inputs_are_training_inputs():
+    """model.sparse.location_iterations: 0: Algorithm 5's swaps alone, no L-BFGS-B moves."""
+    _, inputs, targets, hyper = problem(5)
+    full = gp.build_model(inputs, targets, hyper)
+    model = fit_sparse(full, NUM_INDUCING, rng=np.random.default_rng(7), max_iterations=0)
+    info = model.fit_info
+    assert (info["iterations"], info["evaluations"]) == (0, 0)
+    assert info["nlml"] == info["nlml_after_swaps"] <= info["nlml_initial"]
+    distances = np.linalg.norm(model.inducing_inputs[:, None] - inputs[None], axis=-1)
+    assert np.all(distances.min(axis=1) == 0.0)  # every inducing input is a training input
+    moved = fit_sparse(full, NUM_INDUCING, rng=np.random.default_rng(7), max_iterations=30)
+    np.testing.assert_array_equal(moved.fit_info["nlml_after_swaps"], info["nlml_after_swaps"])
+    assert moved.nlml < model.nlml  # the locations' iterations go on from the same swaps
+    assert np.any(
+        np.linalg.norm(moved.inducing_inputs[:, None] - inputs[None], axis=-1).min(axis=1) > 0.0
+    )
+
+
 @settings(max_examples=6, deadline=None)
 @given(seed=st.integers(0, 10_000), scale=st.floats(0.3, 3.0), offset=st.floats(-2.0, 2.0))
 def test_swaps_never_increase_the_exact_nlml(seed, scale, offset):

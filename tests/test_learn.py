@@ -261,8 +261,13 @@ def test_evaluate_on_a_missing_run_is_one_line_exit_2(tmp_path: Path, capsys) ->
 
 
 @pytest.mark.slow
-def test_above_the_threshold_the_dynamics_model_is_sparse(tmp_path: Path, capsys) -> None:
+@pytest.mark.parametrize("location_iterations", [None, 0])
+def test_above_the_threshold_the_dynamics_model_is_sparse(
+    tmp_path: Path, capsys, location_iterations: int | None
+) -> None:
     model = {"sparse": {"inducing_points": 12, "threshold": 15}}
+    if location_iterations is not None:
+        model["sparse"]["location_iterations"] = location_iterations
     task = _cheap_task(tmp_path / "task.yaml", searches=3, model=model)
     assert main(["train", str(task), "--run-dir", str(tmp_path / "run")]) == 0
     with RunDirectory.open(tmp_path / "run") as run:
@@ -273,6 +278,12 @@ def test_above_the_threshold_the_dynamics_model_is_sparse(tmp_path: Path, capsys
         assert record.summary.sparse
         assert record.model.inducing_inputs.shape == (12, 6)
         assert np.all(np.isfinite(record.prediction.cost_mean))
+        inputs = np.asarray(record.model.build().inputs)
+        nearest = np.linalg.norm(record.model.inducing_inputs[:, None] - inputs[None], axis=-1).min(
+            axis=1
+        )
+        # without location iterations the inducing inputs stay training inputs (the swaps')
+        assert np.all(nearest == 0.0) == (location_iterations == 0)
     capsys.readouterr()  # the training display
     assert main(["evaluate", str(tmp_path / "run"), "--json", "--rollouts", "10"]) == 0
     assert json.loads(capsys.readouterr().out)["rollouts"] == 10

@@ -135,8 +135,9 @@ def fit_sparse(
     the training inputs drawn with ``rng``, first by at most ``max_swaps`` swaps of Algorithm 5
     (:func:`swap_inducing_inputs`; a swap must lower the NLML by more than
     ``min_swap_improvement``), then by at most ``max_iterations`` L-BFGS-B iterations on the
-    summed FITC NLML. Neither stage increases the NLML. Needs at least M training points (with
-    fewer the full GP is the model). ``fit_info``: ``nlml_initial``, ``nlml_after_swaps``,
+    summed FITC NLML (none with 0: the swapped training inputs are the inducing inputs).
+    Neither stage increases the NLML. Needs at least M training points (with fewer the full GP
+    is the model). ``fit_info``: ``nlml_initial``, ``nlml_after_swaps``,
     ``nlml``, ``swaps``, ``exact_evaluations``, ``iterations``, ``evaluations``, ``converged``,
     ``message``, ``warm_started``, ``max_jitter``, ``seconds_swaps``, ``seconds_optimization``,
     ``seconds``.
@@ -160,19 +161,25 @@ def fit_sparse(
         jitter_floor=jitter_floor,
     )
     after_swaps = time.perf_counter()
-    optimized, result = optimize_inducing_inputs(
-        hyper,
-        swapped.inducing_inputs,
-        inputs,
-        targets,
-        max_iterations=max_iterations,
-        jitter_floor=jitter_floor,
+    iterations = evaluations = 0
+    converged, message = True, "no location iterations"
+    model = build_sparse_model(
+        inputs, targets, hyper, swapped.inducing_inputs, jitter_floor=jitter_floor
     )
-    model = build_sparse_model(inputs, targets, hyper, optimized, jitter_floor=jitter_floor)
-    if not model.nlml <= swapped.nlml:
-        model = build_sparse_model(
-            inputs, targets, hyper, swapped.inducing_inputs, jitter_floor=jitter_floor
+    if max_iterations > 0:
+        optimized, result = optimize_inducing_inputs(
+            hyper,
+            swapped.inducing_inputs,
+            inputs,
+            targets,
+            max_iterations=max_iterations,
+            jitter_floor=jitter_floor,
         )
+        moved = build_sparse_model(inputs, targets, hyper, optimized, jitter_floor=jitter_floor)
+        if moved.nlml <= model.nlml:
+            model = moved
+        iterations, evaluations = int(result.nit), int(result.nfev)
+        converged, message = bool(result.success), str(result.message)
     end = time.perf_counter()
     info = {
         "nlml_initial": swapped.nlml_start,
@@ -180,10 +187,10 @@ def fit_sparse(
         "nlml": model.nlml,
         "swaps": swapped.swaps,
         "exact_evaluations": swapped.exact_evaluations,
-        "iterations": int(result.nit),
-        "evaluations": int(result.nfev),
-        "converged": bool(result.success),
-        "message": str(result.message),
+        "iterations": iterations,
+        "evaluations": evaluations,
+        "converged": converged,
+        "message": message,
         "warm_started": init_inducing is not None,
         "max_jitter": float(np.max(model.jitter)),
         "seconds_swaps": after_swaps - start,

@@ -440,6 +440,7 @@ def _fit_dynamics(
             sparse.inducing_points,
             rng=stream_rng(context.seed, Stream.SPARSE_FIT, search),
             init_inducing=None if inducing is None else np.asarray(inducing),
+            max_iterations=sparse.location_iterations,
         )
     return model, cold_refits
 

@@ -28,6 +28,7 @@ BasisCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_BASIS_FUNCTIONS)
 GPPointCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_GP_POINTS)]
 TestRolloutCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_TEST_ROLLOUTS)]
 IterationCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_ITERATIONS)]
+OptionalIterationCount = Annotated[int, Strict(), Field(ge=0, le=limits.MAX_ITERATIONS)]
 RestartCount = Annotated[int, Strict(), Field(ge=0, le=limits.MAX_RESTARTS)]
 GrowthFactor = Annotated[float, Strict(), Field(ge=1.0, le=limits.MAX_GROWTH)]
 

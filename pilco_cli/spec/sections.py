@@ -22,6 +22,7 @@ from pilco_cli.spec._base import (
     IterationCount,
     NonNegativeNumber,
     Number,
+    OptionalIterationCount,
     PositiveNumber,
     RestartCount,
     SpecModel,
@@ -291,6 +292,15 @@ class SparseSpec(SpecModel):
         250,
         description="Training-set size above which the sparse GP is used (section 3.8.1: 250); "
         "at least inducing_points.",
+    )
+    location_iterations: OptionalIterationCount = spec_field(
+        100,
+        description="L-BFGS-B iterations on the inducing inputs' locations after Algorithm 5's "
+        "swaps, the full GP's hyperparameters fixed (section 3.8.1: the report optimises the "
+        "locations). 0: the swaps alone, so that the inducing inputs stay training inputs: "
+        "the moved locations can buy the FITC likelihood tens of nats beyond what any subset "
+        "of the data gives, through its input-dependent noise, and predict a policy far worse "
+        "than the full GP with the same hyperparameters does (benchmarks/notes/fitc.md).",
     )
 
     @model_validator(mode="after")
