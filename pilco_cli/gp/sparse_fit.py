@@ -163,9 +163,7 @@ def fit_sparse(
     after_swaps = time.perf_counter()
     iterations = evaluations = 0
     converged, message = True, "no location iterations"
-    model = build_sparse_model(
-        inputs, targets, hyper, swapped.inducing_inputs, jitter_floor=jitter_floor
-    )
+    model = None
     if max_iterations > 0:
         optimized, result = optimize_inducing_inputs(
             hyper,
@@ -176,10 +174,14 @@ def fit_sparse(
             jitter_floor=jitter_floor,
         )
         moved = build_sparse_model(inputs, targets, hyper, optimized, jitter_floor=jitter_floor)
-        if moved.nlml <= model.nlml:
+        if moved.nlml <= swapped.nlml:
             model = moved
         iterations, evaluations = int(result.nit), int(result.nfev)
         converged, message = bool(result.success), str(result.message)
+    if model is None:  # no iterations, or they did not lower the NLML
+        model = build_sparse_model(
+            inputs, targets, hyper, swapped.inducing_inputs, jitter_floor=jitter_floor
+        )
     end = time.perf_counter()
     info = {
         "nlml_initial": swapped.nlml_start,

@@ -210,7 +210,6 @@ def plot_learning_curves(by_variant: dict[str, list[dict[str, Any]]], path: Path
         ):
             axes_values = [np.asarray(axis_of(r), dtype=float) for r in with_curve]
             grid = np.unique(np.concatenate(axes_values))
-            grid = grid[np.isfinite(grid)]
             for ax, field in zip(axes[row], ("success_rate", "failure_rate"), strict=True):
                 table = step_curves(
                     [
@@ -220,8 +219,6 @@ def plot_learning_curves(by_variant: dict[str, list[dict[str, Any]]], path: Path
                     grid,
                 )
                 keep = np.sum(~np.isnan(table), axis=0) > 0
-                if not keep.any():
-                    continue
                 with np.errstate(all="ignore"):
                     low, mid, high = np.nanquantile(table[:, keep], [0.25, 0.5, 0.75], axis=0)
                 ax.step(grid[keep], 100 * mid, where="post", color=colour, lw=2, label=label)
