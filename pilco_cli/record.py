@@ -8,7 +8,9 @@ the records. Layout (``layout_version`` 2):
   8601, e.g. ``2025-01-31T12:00:00Z``), ``layout_version`` (int), ``software`` (str, the Python
   and numerical library versions the run was created with) and ``cpus`` (int, the CPUs the
   creating process could use: XLA and OpenBLAS size their thread pools by them, which changes the
-  last digits of the policy search), the last two absent in runs made before they were recorded;
+  last digits of the policy search) and ``processor`` (str, the processor's model and vector
+  extensions, :func:`pilco_cli.store.processor_description`: XLA's code, and so the last digits,
+  follow them), the last three absent in runs made before they were recorded;
   ``task_fingerprint`` (str, :func:`task_fingerprint` of ``task.yaml``, checked whenever the run
   is opened);
 - ``/rollouts/NNN/`` (NNN = 000, 001, ...), one group per interaction with the system, in order
@@ -82,7 +84,14 @@ def task_fingerprint(task_yaml: str) -> str:
 
 
 def root_attributes(
-    pilco_version: str, task: str, seed: int, created: str, software: str, cpus: int, task_yaml: str
+    pilco_version: str,
+    task: str,
+    seed: int,
+    created: str,
+    software: str,
+    cpus: int,
+    processor: str,
+    task_yaml: str,
 ) -> dict[str, Any]:
     """The root attributes of a new run (module docstring), in the order they are written."""
     return {
@@ -93,6 +102,7 @@ def root_attributes(
         "layout_version": LAYOUT_VERSION,
         "software": software,
         "cpus": cpus,
+        "processor": processor,
         FINGERPRINT: task_fingerprint(task_yaml),
     }
 

@@ -82,6 +82,51 @@ def software_versions() -> str:
     return ", ".join(parts)
 
 
+# The flags of /proc/cpuinfo that decide XLA's vector code (x86: SSE4.2 to AVX-512; Arm: NEON, SVE).
+SIMD_FLAGS = (
+    "sse4_2",
+    "avx",
+    "avx2",
+    "fma",
+    "avx512f",
+    "avx512vl",
+    "avx512_bf16",
+    "amx_tile",
+    "asimd",
+    "sve",
+)
+
+
+def processor_description(cpuinfo: Path = Path("/proc/cpuinfo")) -> str:
+    """The processor's model and the vector extensions XLA compiles for, e.g. ``AMD EPYC (family
+    25, model 1), sse4_2 avx avx2 fma``.
+
+    XLA generates code for the host's vector width, which changes the order of its sums: with
+    the same versions and CPU count, two processors with different extensions give different
+    last digits, and the policy search amplifies them into another run (benchmarks/notes/
+    reproducibility.md). Read from ``/proc/cpuinfo`` on Linux, else ``platform.processor()``.
+    """
+    try:
+        text = cpuinfo.read_text(encoding="utf-8", errors="replace")
+    except OSError:
+        return platform.processor() or platform.machine() or "unknown"
+    fields: dict[str, str] = {}
+    for line in text.splitlines():
+        if not line.strip():
+            break  # the first processor's block describes them all
+        key, _, value = line.partition(":")
+        fields.setdefault(key.strip(), value.strip())
+    name = fields.get("model name") or fields.get("CPU part") or platform.machine() or "unknown"
+    family = (
+        f" (family {fields['cpu family']}, model {fields['model']})"
+        if "cpu family" in fields and "model" in fields
+        else ""
+    )
+    present = set((fields.get("flags") or fields.get("Features") or "").split())
+    extensions = " ".join(flag for flag in SIMD_FLAGS if flag in present)
+    return f"{name}{family}" + (f", {extensions}" if extensions else "")
+
+
 def usable_cpus() -> int:
     """The number of CPUs this process may run on (its affinity mask, else the machine's)."""
     try:
@@ -130,6 +175,7 @@ class RunDirectory:
             now.strftime("%Y-%m-%dT%H:%M:%SZ"),
             software_versions(),
             usable_cpus(),
+            processor_description(),
             task_yaml,
         )
 

@@ -23,7 +23,12 @@ from pilco_cli import __version__
 from pilco_cli.errors import PilcoUserError
 from pilco_cli.integrity import group_digest
 from pilco_cli.record import RolloutRecord, group_name
-from pilco_cli.store import RunDirectory, software_versions, usable_cpus
+from pilco_cli.store import (
+    RunDirectory,
+    processor_description,
+    software_versions,
+    usable_cpus,
+)
 
 REPO_ROOT = Path(__file__).resolve().parents[1]
 TASK_YAML = "name: cartpole\nsystem:\n  kind: cartpole\n# comment kept verbatim\r\n"
@@ -156,6 +161,7 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
             "layout_version",
             "software",
             "cpus",
+            "processor",
             "task_fingerprint",
             "checksum",
         }
@@ -198,10 +204,27 @@ def test_layout_of_a_new_run_and_of_a_rollout_is_exactly_as_documented(tmp_path)
         "layout_version": 2,
         "software": software_versions(),
         "cpus": usable_cpus(),
+        "processor": processor_description(),
         "task_fingerprint": hashlib.sha256(TASK_YAML.encode()).hexdigest(),
     }
     assert run.attributes()["software"].startswith("python 3.")
     assert "jax " in run.attributes()["software"]
+
+
+def test_the_processor_is_described_by_its_model_and_vector_extensions(tmp_path):
+    x86 = tmp_path / "x86"
+    x86.write_text(
+        "processor\t: 0\nvendor_id\t: AuthenticAMD\ncpu family\t: 25\nmodel\t\t: 17\n"
+        "model name\t: AMD EPYC 9B14\nflags\t\t: fpu sse4_2 avx avx2 fma avx512f avx512vl\n\n"
+        "processor\t: 1\nmodel name\t: another\nflags\t\t: fpu\n"
+    )
+    assert processor_description(x86) == (
+        "AMD EPYC 9B14 (family 25, model 17), sse4_2 avx avx2 fma avx512f avx512vl"
+    )
+    arm = tmp_path / "arm"
+    arm.write_text("processor\t: 0\nFeatures\t: fp asimd evtstrm sve\nCPU part\t: 0xd40\n")
+    assert processor_description(arm) == "0xd40, asimd sve"
+    assert processor_description(tmp_path / "absent")  # falls back to platform's words
 
 
 def test_rollouts_come_back_in_order_with_their_attributes(tmp_path):

@@ -248,13 +248,13 @@ def machine_line(manifest: Manifest) -> str:
     import platform
 
     from pilco_cli._jax import device_description
-    from pilco_cli.store import usable_cpus
+    from pilco_cli.store import processor_description, usable_cpus
 
     load = os.getloadavg()[0] if hasattr(os, "getloadavg") else float("nan")
     hours = manifest.wall_s / 3600
     return (
-        f"Machine: {usable_cpus()} CPUs ({platform.machine()}), JAX device "
-        f"{device_description()}, load average {load:.2f} when "
+        f"Machine: {usable_cpus()} CPUs ({platform.machine()}; {processor_description()}), "
+        f"JAX device {device_description()}, load average {load:.2f} when "
         f"written; {manifest.cpus_per_run} CPU(s) per run; the sweep's wall time "
         f"{hours:.2f} h (summed over its drivers). Training wall times are each run's own clock."
     )
