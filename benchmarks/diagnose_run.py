@@ -1,7 +1,7 @@
 """Diagnostic over every search of a run: is the model wrong, or is the optimiser stuck? (issue 32)
 
     python benchmarks/diagnose_run.py RUN_DIR [--rollouts 200] [--restarts 2] [--iterations N]
-        [--rich-data 300] [--warm-exploration B] [--searches 0 3 7] [--json]
+        [--rich-data 300] [--warm-exploration B] [--donor OTHER_RUN] [--searches 0 3 7] [--json]
 
 For each stored policy search j (its policy, model and horizon T_j):
 
@@ -26,13 +26,22 @@ For each stored policy search j (its policy, model and horizon T_j):
   B instead of the task's; its policy judged on the system. Says whether another b would have
   avoided a collapse (a search that moved from a good policy to one the model was wrong about).
 
+- **A known better policy.** With ``--donor OTHER_RUN`` (a run of the same system and policy
+  structure that learned, another seed say): every distinct policy stored in that run predicted
+  on search j's model over T_j; the one with the lowest predicted V, and its empirical V. A donor
+  policy that the model predicts far better than the search's own, and that the system agrees
+  with, is an optimum the model admits and the search did not reach (no fresh start needed to
+  find it); one the model predicts worse although it is better on the system says the model
+  does not yet support it.
+
 Verdict per search, from the model figures: ``model`` when the mean per-step cost gap
 |V_pred - V_emp| / (T_j + 1) exceeds 0.05 or the largest gap at one step exceeds 0.2, else
 ``model ok``; with restarts, ``stuck`` when a fresh start's objective is lower by more than 5 % of
-the stored one and its empirical V is lower too. The KL is reported beside, not judged: a few
-rollouts that fail (a start in the tails of p(x_0)) make the empirical covariance, and so the
-KL, large while V and the cost of every step agree (cart-pole: KL 7201 with V 14.6 against
-14.8).
+the stored one and its empirical V is lower too, and likewise with ``--donor`` when the donor's
+best predicted V is lower by that share and its empirical V is lower too. The KL is reported
+beside, not judged: a few rollouts that fail (a start in the tails of p(x_0)) make the empirical
+covariance, and so the KL, large while V and the cost of every step agree (cart-pole: KL 7201
+with V 14.6 against 14.8).
 """
 
 from __future__ import annotations
@@ -63,6 +72,30 @@ def gaussian_kl(mean_p, cov_p, mean_q, cov_q, jitter: float = 1e-9) -> float:
     )
 
 
+def _donor_policies(donor_dir: str, context, parser) -> list[tuple[int, object]]:
+    """The distinct policies stored in the run ``donor_dir`` as (search, policy), refused (one
+    line) unless its task has the same system and policy structure as ``context``'s."""
+    from jax.flatten_util import ravel_pytree
+
+    from pilco_cli.context import run_context
+    from pilco_cli.store import RunDirectory
+
+    with RunDirectory.open(donor_dir) as donor:
+        donor_context = run_context(donor)
+        records = donor.searches()
+    ours, theirs = context.task, donor_context.task
+    if ours.system != theirs.system or ours.policy != theirs.policy:
+        parser.error(f"--donor {donor_dir}: its task's system or policy differs from the run's")
+    distinct: list[tuple[int, object]] = []
+    seen: list[np.ndarray] = []
+    for record in records:
+        flat = np.asarray(ravel_pytree(record.policy)[0])
+        if not any(flat.shape == other.shape and np.array_equal(flat, other) for other in seen):
+            seen.append(flat)
+            distinct.append((int(record.summary.search), record.policy))
+    return distinct
+
+
 def main() -> None:
     parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     parser.add_argument("run_dir")
@@ -71,6 +104,7 @@ def main() -> None:
     parser.add_argument("--iterations", type=int, default=None)
     parser.add_argument("--rich-data", type=int, default=0, help="transitions added (0: none)")
     parser.add_argument("--warm-exploration", type=float, default=None, metavar="B")
+    parser.add_argument("--donor", default=None, metavar="OTHER_RUN")
     parser.add_argument("--searches", type=int, nargs="*", default=None)
     parser.add_argument("--seed", type=int, default=0)
     parser.add_argument("--json", action="store_true", help="one JSON object per search")
@@ -100,6 +134,7 @@ def main() -> None:
     exploration = float(context.task.cost.exploration)
     warm_b = args.warm_exploration
     policies = {int(r.summary.search): r.policy for r in records}
+    donor_policies = [] if args.donor is None else _donor_policies(args.donor, context, parser)
 
     def on_system(policy, horizon: int, seed: int):
         result = interact(
@@ -133,6 +168,7 @@ def main() -> None:
             + (" | best fresh objective (stored) | its V emp" if args.restarts else "")
             + (" | rich-data V emp" if args.rich_data else "")
             + (f" | warm b = {args.warm_exploration:g}: V emp" if warm_b is not None else "")
+            + (" | donor's best V pred (its search) | its V emp" if donor_policies else "")
         )
     for record in (r for r in records if int(r.summary.search) in indices):
         j, began = int(record.summary.search), time.perf_counter()
@@ -203,6 +239,24 @@ def main() -> None:
             )
             _, rich_cost = on_system(rich_result.policy, horizon, args.seed)
             row.update(rich_n=len(inputs), rich_V_empirical=float(rich_cost.sum(1).mean()))
+        if donor_policies:
+            donor_V = [
+                float(np.sum(context.predict(horizon, policy, dynamics, noise).cost_mean))
+                for _, policy in donor_policies
+            ]
+            best_index = int(np.argmin(donor_V))
+            donor_search, donor_policy = donor_policies[best_index]
+            _, donor_cost = on_system(donor_policy, horizon, args.seed)
+            row.update(
+                donor_search=donor_search,
+                donor_V_predicted=donor_V[best_index],
+                donor_V_empirical=float(donor_cost.sum(1).mean()),
+            )
+            own = row["V_predicted"]
+            if row["donor_V_predicted"] < own - BETTER * abs(own) and (
+                row["donor_V_empirical"] < row["V_empirical"]
+            ):
+                verdict += ", stuck (donor)"
         if warm_b is not None and j - 1 in policies:
             warm = search(policies[j - 1], horizon, dynamics, noise, spread, exploration=warm_b)
             _, warm_cost = on_system(warm.policy, horizon, args.seed)
@@ -228,6 +282,11 @@ def main() -> None:
             line += f" | {row['rich_V_empirical']:.2f} (n {row['rich_n']})"
         if warm_b is not None:
             line += f" | {row.get('warm_V_empirical', math.nan):.2f}"
+        if donor_policies:
+            line += (
+                f" | {row['donor_V_predicted']:.2f} (search {row['donor_search']}) | "
+                f"{row['donor_V_empirical']:.2f}"
+            )
         print(line, flush=True)
 
 

@@ -79,3 +79,19 @@ def test_the_warm_replay_with_the_tasks_own_b_is_the_stored_search(
     for row, summary in replayed:
         assert row["warm_objective"] == pytest.approx(float(summary.objective), rel=1e-9)
         assert np.isfinite(row["warm_V_empirical"])
+
+
+def test_a_run_as_its_own_donor_predicts_no_worse_than_each_search(
+    cheap_trained_run, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    """--donor: the donor's policies include search j's own, so on model j the donor's best
+    predicted V is at most the search's own."""
+    run_dir = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
+    arguments = ["--rollouts", "5", "--donor", str(run_dir), "--json"]
+    monkeypatch.setattr(sys, "argv", ["diagnose_run.py", str(run_dir), *arguments])
+    _tool().main()
+    rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
+    assert rows
+    for row in rows:
+        assert row["donor_V_predicted"] <= row["V_predicted"] * (1 + 1e-9)
+        assert isinstance(row["donor_search"], int) and np.isfinite(row["donor_V_empirical"])
