@@ -181,11 +181,17 @@ class LearningContext:
 
         return model.predictive(), measurement_variance(model, self.setup.propagated_dim)
 
-    def initial_policy(self, rng: np.random.Generator | None = None):
+    def initial_policy(
+        self, rng: np.random.Generator | None = None, centres_from: np.ndarray | None = None
+    ):
         """Footnote 20 of section 3.7: linear weights ~ N(0, 0.01); RBF centres from the
         trig-augmented initial distribution, or from N(its mean, v I) with the task's
         ``policy.centre_variance`` v (the footnote's v = 0.1), pseudo-targets ~ N(0, 0.01). Drawn
         from the run's policy-initialisation stream unless another generator is given (restarts).
+        With ``centres_from`` (N, D_sys), measured system states, an RBF policy's centres are
+        instead the policy inputs of basis_functions of them drawn uniformly (without
+        replacement where there are enough; non-finite rows skipped), its pseudo-targets and
+        length-scales as the footnote's (``optimizer.restart_centres: visited``).
         """
         from pilco_cli.trig import augment_moments, replace_angles_indices
 
@@ -206,7 +212,17 @@ class LearningContext:
             input_cov = np.asarray(cov)[np.ix_(keep, keep)]
         else:
             input_cov = self.task.policy.centre_variance * np.eye(len(keep))
-        return init_rbf_policy(rng, self.task.policy.basis_functions, input_mean, input_cov, f)
+        policy = init_rbf_policy(rng, self.task.policy.basis_functions, input_mean, input_cov, f)
+        if centres_from is None:
+            return policy
+        from pilco_cli._jax import jnp
+        from pilco_cli.learn.data import policy_features
+
+        states = np.asarray(centres_from, dtype=np.float64)[:, list(self.learned_indices)]
+        features = policy_features(states[np.all(np.isfinite(states), axis=1)], self.angle_indices)
+        count = self.task.policy.basis_functions
+        chosen = rng.choice(len(features), size=count, replace=len(features) < count)
+        return policy._replace(centres=jnp.asarray(features[chosen]))
 
 
 def build_context(task: Task, seed: int | None = None) -> LearningContext:

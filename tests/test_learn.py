@@ -356,3 +356,50 @@ def test_fresh_restarts_stop_after_a_predicted_success_or_patience_warm_wins(
         )
         stopped = patience is not None and trailing_warm_wins >= patience
         assert restarts_for_next_search(summaries(*history), task) == (0 if stopped else 3)
+
+
+@pytest.mark.parametrize("until", ["cost_below", "predicted_success"])
+def test_restarts_until_a_low_cost_or_a_predicted_success(tmp_path: Path, until) -> None:
+    """optimizer.restarts_until: a low expected cost at the horizon with a wide error bar (a
+    policy passing the target at T) ends the restarts only under 'cost_below'."""
+    from pilco_cli.learn.loop import restarts_for_next_search
+    from pilco_cli.record import SearchSummary
+    from pilco_cli.spec import load_task
+
+    optimizer = {"policy_iterations": 6, "policy_restarts": 2, "restarts_until": until}
+    task = load_task(_cheap_task(tmp_path / "task.yaml", optimizer=optimizer))
+    blank = dict.fromkeys(SearchSummary._fields, 0)
+    low_mean = 0.5 * task.horizon.grow_below
+    wide = task.stopping.error_bar  # 2 sigma = twice the bar
+    narrow = 0.25 * task.stopping.error_bar
+    spinning = SearchSummary(**blank | {"final_cost_mean": low_mean, "final_cost_std": wide})
+    settled = SearchSummary(**blank | {"final_cost_mean": low_mean, "final_cost_std": narrow})
+    assert restarts_for_next_search([spinning], task) == (0 if until == "cost_below" else 2)
+    assert restarts_for_next_search([settled], task) == 0
+
+
+def test_restart_centres_from_visited_states(tmp_path: Path) -> None:
+    """optimizer.restart_centres: visited: the centres are policy inputs of measured states
+    (angles as sin and cos), drawn from them; pseudo-targets and length-scales as footnote 20's."""
+    from pilco_cli.context import build_context
+    from pilco_cli.learn.data import policy_features
+    from pilco_cli.spec import load_task
+
+    task = load_task(ROOT / "tasks" / "cartpole.yaml")
+    context = build_context(task)
+    rng = np.random.default_rng(0)
+    visited = rng.normal(size=(500, 4)) * [1.0, 2.0, 5.0, 3.0]
+    visited[7] = np.nan  # an aborted rollout's missing state is skipped
+    policy = context.initial_policy(np.random.default_rng(1), centres_from=visited)
+    reference = context.initial_policy(np.random.default_rng(1))
+    features = policy_features(visited[np.isfinite(visited).all(axis=1)], context.angle_indices)
+    centres = np.asarray(policy.centres)
+    assert centres.shape == np.asarray(reference.centres).shape == (100, 5)
+    # every centre is one of the visited states' policy inputs, and 100 distinct ones
+    distances = np.abs(centres[:, None, :] - features[None]).max(axis=2)
+    assert np.all(distances.min(axis=1) == 0.0)
+    assert len({tuple(row) for row in centres}) == 100
+    np.testing.assert_array_equal(policy.pseudo_targets, reference.pseudo_targets)
+    np.testing.assert_array_equal(policy.log_lengthscales, reference.log_lengthscales)
+    # far from the footnote's centres, which sit at the hanging start
+    assert np.abs(centres[:, 0]).mean() > 0.5 > np.abs(np.asarray(reference.centres)[:, 0]).mean()

@@ -173,13 +173,20 @@ def restarts_for_next_search(summaries: list[SearchSummary], task: Task) -> int:
     searches having kept the policy a search without restarts would have found.
     """
     optimizer = task.optimizer
-    if summaries and float(summaries[-1].final_cost_mean) < task.horizon.grow_below:
+    if summaries and _restarts_done(task, summaries[-1]):
         return 0
     patience = optimizer.restart_patience
     if patience is not None and len(summaries) >= patience:
         if all(int(summary.winner) == 0 for summary in summaries[-patience:]):
             return 0
     return optimizer.policy_restarts
+
+
+def _restarts_done(task: Task, summary: SearchSummary) -> bool:
+    """Whether ``summary``'s prediction ends the fresh restarts (``optimizer.restarts_until``)."""
+    if task.optimizer.restarts_until == "predicted_success":
+        return prediction_succeeds(task, summary.final_cost_mean, summary.final_cost_std)
+    return float(summary.final_cost_mean) < task.horizon.grow_below
 
 
 def _apply_policy(context, run, policy, search: int, horizon: int, on_event: Event) -> None:
@@ -222,8 +229,9 @@ def _one_search(
 
     Returns the stored record and the fitted dynamics model.
     """
+    rollouts = run.rollouts()
     inputs, targets = training_set(
-        [(r.observed, r.actions) for r in run.rollouts()],
+        [(r.observed, r.actions) for r in rollouts],
         context.learned_indices,
         context.angle_indices,
         context.first_order_hold,
@@ -238,8 +246,9 @@ def _one_search(
     result, spread = None, warm.spread
     if not hold:
         pegasus = _pegasus_inputs(context, search, warm.horizon, model, spread)
+        visited = np.concatenate([np.asarray(r.observed) for r in rollouts])
         result = _search_policy(
-            context, search, warm, restarts, dynamics, noise, on_event, pegasus, spread
+            context, search, warm, restarts, dynamics, noise, on_event, pegasus, spread, visited
         )
     policy = warm.policy if result is None else result.policy
     began = time.perf_counter()
@@ -455,18 +464,24 @@ def _search_policy(
     on_event: Event,
     pegasus: dict[str, Any],
     spread: bool,
+    visited_states: np.ndarray | None = None,
 ) -> SearchResult:
     """Algorithm 2, lines 6-8: minimise V (3.25) over the policy parameters from the warm start
     and ``restarts`` fresh initial policies, under the fitted dynamics; ``pegasus``: the
     scenarios and noise variance of :func:`_pegasus_inputs` (empty: moment matching); on
-    p(x_0) widened by ``optimizer.start_spread`` where ``spread``."""
+    p(x_0) widened by ``optimizer.start_spread`` where ``spread``; ``visited_states`` (N, D):
+    the measured states of every rollout so far, the restarts' centres where
+    ``optimizer.restart_centres`` is ``visited`` (needed only with restarts)."""
     task = context.task
 
     def progress(iteration: int, value: float) -> None:
         on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
 
     restarts_rng = stream_rng(context.seed, Stream.POLICY_RESTARTS, search)
-    restart_policies = tuple(context.initial_policy(restarts_rng) for _ in range(restarts))
+    visited = visited_states if task.optimizer.restart_centres == "visited" else None
+    restart_policies = tuple(
+        context.initial_policy(restarts_rng, centres_from=visited) for _ in range(restarts)
+    )
     start_means, start_covs = context.search_start_components(spread)
     return search_policy(
         context.setup,

@@ -379,6 +379,24 @@ class OptimizerSpec(SpecModel):
         "while the previous search has not predicted success at its horizon (and within "
         "restart_patience); the best result is kept.",
     )
+    restart_centres: Literal["initial", "visited"] = spec_field(
+        "initial",
+        description="Where the RBF centres of the fresh restarts come from. 'initial': as the "
+        "first policy's (footnote 20: the policy input under p(x_0), or policy.centre_variance). "
+        "'visited': the policy inputs of the states measured on the system so far (every "
+        "rollout's, drawn uniformly), so that a fresh start can act where the trials went: a "
+        "search stuck on a policy that swings the cart-pole's pendulum over the top and keeps it "
+        "rotating is left by such a start, not by one centred on the hanging start "
+        "(benchmarks/notes/cartpole-spin-trap.md). RBF policies only.",
+    )
+    restarts_until: Literal["cost_below", "predicted_success"] = spec_field(
+        "cost_below",
+        description="When the fresh restarts stop. 'cost_below': once a search's expected cost "
+        "at its horizon is below horizon.grow_below. 'predicted_success': only once its 2-sigma "
+        "error bar is also at most stopping.error_bar: a policy can pass the target at the "
+        "horizon on its way elsewhere (the spinning pendulum), with a low expected cost there "
+        "and a wide error bar.",
+    )
     restart_patience: TrialCount | None = spec_field(
         None,
         description="Stop the fresh restarts once the warm start has won this many searches "
