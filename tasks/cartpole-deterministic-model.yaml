@@ -8,3 +8,8 @@ name: cartpole-deterministic-model
 reproduces: null   # no table of the report gives its numbers
 model:
   predictive_variance: zero
+optimizer:
+  # tasks/cartpole.yaml's restarts before its restart departure (session 35): this experiment's
+  # benchmark ran with them.
+  restart_centres: initial
+  restarts_until: cost_below

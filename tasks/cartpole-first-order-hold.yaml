@@ -7,3 +7,8 @@ name: cartpole-first-order-hold
 reproduces: "3.3"    # the report's results table (pilco report of a sweep shows its row)
 control:
   hold: first_order  # eq. 3.39
+optimizer:
+  # tasks/cartpole.yaml's restarts before its restart departure (session 35): this experiment's
+  # benchmark ran with them.
+  restart_centres: initial
+  restarts_until: cost_below

@@ -8,3 +8,8 @@ extends: cartpole.yaml
 name: cartpole-pegasus
 reproduces: null   # no table of the report gives its numbers
 propagation: {method: pegasus, scenarios: 10}
+optimizer:
+  # tasks/cartpole.yaml's restarts before its restart departure (session 35): this experiment's
+  # benchmark ran with them.
+  restart_centres: initial
+  restarts_until: cost_below

@@ -19,3 +19,8 @@ initial_state:
       covariance: {diagonal: [0.01, 0.01, 0.01, 0.01]}
 policy:
   basis_functions: 200
+optimizer:
+  # tasks/cartpole.yaml's restarts before its restart departure (session 35): this experiment's
+  # benchmark ran with them.
+  restart_centres: initial
+  restarts_until: cost_below

@@ -13,6 +13,8 @@ horizon:
 optimizer:
   start_spread: 1.0
   start_spread_from: first_search
+  restart_centres: initial        # the report's policy initialisation (footnote 20) ...
+  restarts_until: cost_below      # ... and the restarts its benchmark ran with
 stopping:
   successful_trials: null
   hold_policy: false

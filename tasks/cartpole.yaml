@@ -2,9 +2,10 @@
 # Report: section 3.7.1, Table C.1 (parameters) and Table 3.2 (results: 98.3 % success, 1.5 % fail).
 # State order [x, dx, dtheta, theta]; theta is measured anticlockwise from hanging down.
 # The system, cost, policy and test are Table C.1's. How it learns departs from the report in
-# three places, each marked "Departure" below, to learn from less interaction on every seed:
-# over 20 seeds, median 99.9 % success after 26.5 s of interaction, every seed >= 98.6 %
-# (benchmarks/results/cartpole-spread-after-success/; the report's settings, which
+# four places, each marked "Departure" below, to learn from less interaction on every seed:
+# over 10 fresh seeds, median 99.6 % success after 26.5 s of interaction in all, every seed
+# >= 98.3 % (benchmarks/results/cartpole-visited-restarts/; before the restart departure, 20
+# seeds: 99.9 %, worst 98.6 %, cartpole-spread-after-success/; the report's settings, which
 # tasks/cartpole-report-settings.yaml keeps: 96.8 % after 63.8 s, worst 94.3 %, 10 seeds).
 name: cartpole
 reproduces: "3.2"    # the report's results table (pilco report of a sweep shows its row)
@@ -80,6 +81,18 @@ optimizer:
   # seed in ten from ever finding the swing-up (seed 0: 1.9 % success after 50.5 s).
   start_spread: 1.5
   start_spread_from: predicted_success
+  # Departure (restarts): the fresh restart is centred on the states the trials were measured in,
+  # and goes on until a search predicts success with the error bar. On one machine seed 1 fell
+  # into a spin trap: from search 2 on, the pendulum swung over the top and kept rotating, timed
+  # to pass the upright at T (cost at T 0.04 +- 0.04, so the restarts, which stopped at an
+  # expected cost below 0.2, stopped), and the run ended at 0.0 %. The model admitted a
+  # balancing policy there (V 9.3 against the spin's 23.2), which restarts centred on the
+  # hanging start did not find and one centred on the visited states did; the trapped run
+  # continued from search 3 with these two settings learned (99.5 % after 30.5 s), and over 10
+  # fresh seeds (20-29, chosen before) they gave 99.6 % median success, worst 98.3 %
+  # (benchmarks/notes/cartpole-spin-trap.md; benchmarks/results/cartpole-visited-restarts/).
+  restart_centres: visited
+  restarts_until: predicted_success
 # Departure: the report runs all 12 policy searches. The run ends once 3 searches in a row at
 # the maximum horizon predicted success and their trials ended within 3 cm (judged from the
 # model and the trials only, as on a real system), and the 3 trials test one policy: the later

@@ -98,14 +98,16 @@ VARIANTS = {
     # The report's learning schedule, from which tasks/cartpole.yaml departs.
     "cartpole-report-settings": ("cartpole", {"name", "horizon", "optimizer", "stopping"}),
     "cartpole-quadratic-cost": ("cartpole-report-settings", {"name", "reproduces", "cost"}),
-    "cartpole-deterministic-model": ("cartpole", {"name", "reproduces", "model"}),
+    # These three also keep the restarts that tasks/cartpole.yaml had when their benchmarks ran.
+    "cartpole-deterministic-model": ("cartpole", {"name", "reproduces", "model", "optimizer"}),
     "cartpole-deterministic-model-noise": ("cartpole-deterministic-model", {"name", "model"}),
-    "cartpole-pegasus": ("cartpole", {"name", "reproduces", "propagation"}),
+    "cartpole-pegasus": ("cartpole", {"name", "reproduces", "propagation", "optimizer"}),
     "cartpole-position-independent": (
         "cartpole",
-        {"name", "reproduces", "initial_state", "policy"},
+        {"name", "reproduces", "initial_state", "policy", "optimizer"},
     ),
 }
+EARLIER_RESTARTS = {"restart_centres": "initial", "restarts_until": "cost_below"}
 
 
 def test_every_shipped_task_is_checked_here() -> None:
@@ -119,6 +121,11 @@ def test_a_shipped_variant_changes_only_its_component(name: str) -> None:
     base = load_task(ROOT / "tasks" / f"{base_name}.yaml").model_dump()
     assert variant["name"] == name
     assert {key for key in variant if variant[key] != base[key]} == changed
+    if "optimizer" in changed and name != "cartpole-report-settings":
+        optimizer, base_optimizer = variant["optimizer"], base["optimizer"]
+        keys = {key for key in optimizer if optimizer[key] != base_optimizer[key]}
+        assert keys == set(EARLIER_RESTARTS)
+        assert {key: optimizer[key] for key in keys} == EARLIER_RESTARTS
     if name == "cartpole-quadratic-cost":
         assert (variant["cost"]["kind"], variant["cost"]["exploration"]) == ("quadratic", 0.0)
         assert variant["cost"]["width"] == base["cost"]["width"]
@@ -189,11 +196,10 @@ def test_table_values_of_the_variants_and_the_unicycle() -> None:
         for key, value in first_order.model_dump().items()
         if zero_order.model_dump()[key] != value
     }
-    assert differences == {
-        "name",
-        "control",
-        "reproduces",
-    }  # "the same parameter setup" (section 3.7.1)
+    # "the same parameter setup" (section 3.7.1), with the restarts of its benchmark's time
+    assert differences == {"name", "control", "reproduces", "optimizer"}
+    optimizer = first_order.model_dump()["optimizer"]
+    assert {key: optimizer[key] for key in EARLIER_RESTARTS} == EARLIER_RESTARTS
 
     two = load_task(ROOT / "tasks" / "pendubot-two-actuators.yaml")
     assert two.system.actuated == "both" and two.system.action_dim == 2
