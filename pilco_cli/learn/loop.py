@@ -246,7 +246,11 @@ def _one_search(
     result, spread = None, warm.spread
     if not hold:
         pegasus = _pegasus_inputs(context, search, warm.horizon, model, spread)
-        visited = np.concatenate([np.asarray(r.observed) for r in rollouts])
+        visited = (
+            np.concatenate([np.asarray(r.observed) for r in rollouts])
+            if restarts and context.task.optimizer.restart_centres == "visited"
+            else None
+        )
         result = _search_policy(
             context, search, warm, restarts, dynamics, noise, on_event, pegasus, spread, visited
         )
@@ -470,17 +474,16 @@ def _search_policy(
     and ``restarts`` fresh initial policies, under the fitted dynamics; ``pegasus``: the
     scenarios and noise variance of :func:`_pegasus_inputs` (empty: moment matching); on
     p(x_0) widened by ``optimizer.start_spread`` where ``spread``; ``visited_states`` (N, D):
-    the measured states of every rollout so far, the restarts' centres where
-    ``optimizer.restart_centres`` is ``visited`` (needed only with restarts)."""
+    the measured states of every rollout so far, given where ``optimizer.restart_centres`` is
+    ``visited``: the restarts' centres (None: footnote 20's)."""
     task = context.task
 
     def progress(iteration: int, value: float) -> None:
         on_event("policy_iteration", {"search": search, "iteration": iteration, "objective": value})
 
     restarts_rng = stream_rng(context.seed, Stream.POLICY_RESTARTS, search)
-    visited = visited_states if task.optimizer.restart_centres == "visited" else None
     restart_policies = tuple(
-        context.initial_policy(restarts_rng, centres_from=visited) for _ in range(restarts)
+        context.initial_policy(restarts_rng, centres_from=visited_states) for _ in range(restarts)
     )
     start_means, start_covs = context.search_start_components(spread)
     return search_policy(
