@@ -6,14 +6,18 @@ random rollout of 10 steps, 2 policy searches with few iterations, 30 short test
     python benchmarks/cheap_task.py tasks/cartpole.yaml /tmp/cheap.yaml [sparse]
 """
 
-import sys
+import argparse
 
 import yaml
 
 from pilco_cli.spec.task_files import task_file_data
 
-source, out = sys.argv[1], sys.argv[2]
-sparse = len(sys.argv) > 3 and sys.argv[3] == "sparse"
+parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+parser.add_argument("source", help="the task file to make cheap")
+parser.add_argument("out", help="where to write the cheap task")
+parser.add_argument("variant", nargs="?", choices=["sparse"], help="3 searches and a FITC model")
+args = parser.parse_args()
+source, out, sparse = args.source, args.out, args.variant == "sparse"
 data = task_file_data(source)  # a task that extends another is read with its bases
 dt = float(data["dt"])
 data["name"] = data["name"] + "-cheap"

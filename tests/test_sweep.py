@@ -212,6 +212,38 @@ def test_sweep_completes_the_valid_runs_and_reports_the_failed_variant(swept) ->
 
 
 @pytest.mark.slow
+def test_equal_budget_reads_each_runs_curve_at_its_training_times(
+    swept, capsys, monkeypatch
+) -> None:
+    """benchmarks/equal_budget.py: with an ample budget a run's success is its last search's on
+    its curve; with none, no search fits; in between, the last search whose recorded training
+    time fits."""
+    from pilco_cli.sweep.summary import training_seconds
+
+    base, _, _ = swept
+    sys.path.insert(0, str(ROOT / "benchmarks"))
+    import equal_budget
+
+    monkeypatch.setattr(
+        sys, "argv", ["equal_budget.py", str(base / "sweep"), "--budget", "1e9", "0", "--json"]
+    )
+    equal_budget.main()
+    report = json.loads(capsys.readouterr().out)
+    assert report["budgets_s"] == [1e9, 0.0]
+    assert len(report["runs"]) == 2 * len(GOOD)
+    for row in report["runs"]:
+        with RunDirectory.open(base / "sweep" / row["variant"] / f"seed-{row['seed']}") as run:
+            curve = run.evaluation_curve()
+            training = training_seconds(run.search_summaries())
+        assert row["success_within"] == [float(curve.success_rate[-1]), None]
+        first = training[int(curve.search[0])]
+        assert equal_budget.success_within(curve, [first, first + 1], first) == float(
+            curve.success_rate[0]
+        )
+        assert row["total_training_s"] == pytest.approx(training[int(curve.search[-1])])
+
+
+@pytest.mark.slow
 def test_sweep_report_statistics_are_those_of_the_run_files(swept, capsys) -> None:
     base, _, _ = swept
     assert main(["report", str(base / "sweep")]) == 0
