@@ -9,6 +9,10 @@ their trials. Resumed, it goes on from search K + 1 with the changed settings, o
 and models the original run had then: a setting's effect on a run that went wrong (a search
 stuck from search K on, say) is tested without waiting for a seed to go wrong again, which on
 another machine it may not (benchmarks/notes/reproducibility.md). The evaluation is not copied.
+
+The horizon of search K + 1 is the one search K chose (Algorithm 2, line 9) clamped into the
+changed task's horizon, from ``horizon.initial`` to ``horizon.max``: a fork with ``--set
+horizon.initial=6.3 --set horizon.max=6.3`` goes on at 6.3 s.
 """
 
 from __future__ import annotations
@@ -19,7 +23,7 @@ from pathlib import Path
 
 def fork_run(run_dir: Path, after_search: int, out_dir: Path, settings: dict) -> Path:
     """Create ``out_dir`` (module docstring); returns it."""
-    from pilco_cli.context import create_run
+    from pilco_cli.context import create_run, run_context
     from pilco_cli.errors import PilcoUserError
     from pilco_cli.spec import parse_task, updated_task
     from pilco_cli.store import RunDirectory
@@ -40,6 +44,10 @@ def fork_run(run_dir: Path, after_search: int, out_dir: Path, settings: dict) ->
         ]
     forked = create_run(updated_task(task, settings, "--set"), out_dir, seed=seed)
     try:
+        context = run_context(forked)
+        last = searches[-1].summary
+        horizon = min(max(int(last.next_horizon), context.initial_horizon), context.max_horizon)
+        searches[-1] = searches[-1]._replace(summary=last._replace(next_horizon=horizon))
         for rollout in rollouts:
             forked.append_rollout(rollout)
         for search in searches:

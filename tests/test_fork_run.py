@@ -51,6 +51,24 @@ def test_a_fork_resumes_after_its_search_with_the_changed_setting(
     assert int(resumed[1].summary.iterations) <= 3 < int(original_searches[1].summary.iterations)
 
 
+def test_a_fork_goes_on_at_the_changed_horizon(cheap_trained_run, tmp_path: Path) -> None:
+    """The next search's horizon is the original's choice clamped into the changed task's."""
+    from pilco_cli.context import run_context
+
+    source = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
+    with RunDirectory.open(source) as run:
+        dt = float(run_context(run).task.dt)
+        chosen = int(run.searches()[0].summary.next_horizon)
+    longer = round((chosen + 3) * dt, 6)
+    settings = {"horizon.initial": longer, "horizon.max": longer}
+    out = _tool().fork_run(source, 0, tmp_path / "fork", settings)
+    with RunDirectory.open(out) as fork:
+        assert int(fork.searches()[0].summary.next_horizon) == chosen + 3
+    unchanged = _tool().fork_run(source, 0, tmp_path / "same", {})
+    with RunDirectory.open(unchanged) as fork:
+        assert int(fork.searches()[0].summary.next_horizon) == chosen
+
+
 def test_forking_after_a_search_the_run_lacks_is_refused(cheap_trained_run, tmp_path) -> None:
     from pilco_cli.errors import PilcoUserError
 
