@@ -155,7 +155,8 @@ class LearningContext:
 
         learned = self.task.model.learned_state
         indices = tuple(learned.index(name) for name in self.task.optimizer.start_split)
-        return split_gaussian(self.initial_mean, cov, indices)
+        components = self.task.optimizer.start_split_components
+        return split_gaussian(self.initial_mean, cov, indices, components)
 
     def predict(self, horizon: int, policy, dynamics, measurement_var: np.ndarray):
         """The long-term prediction of ``policy`` under ``dynamics`` (a PredictiveGP) from p(s_0)

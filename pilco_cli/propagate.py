@@ -276,27 +276,35 @@ def predict_trajectory(
 
 
 def split_gaussian(
-    mean: np.ndarray, cov: np.ndarray, indices: tuple[int, ...]
+    mean: np.ndarray, cov: np.ndarray, indices: tuple[int, ...], components: int = 2
 ) -> tuple[np.ndarray, np.ndarray]:
     """An equal-weight Gaussian mixture with the mean and covariance of N(mean, cov).
 
-    For each entry i in ``indices``, a_i = cov[:, i] / sqrt(2 cov[i, i]); the 2^k components are
-    N(mean + sum_i s_i a_i, cov - sum_i a_i a_i^T) for all signs s in {-1, +1}^k: each component
-    is narrower along the split entries and the mixture's covariance is again cov (the signs are
-    independent with variance 1). Used to estimate V(x_0) = E_{x_0}[V] (3.25) more finely than
-    one Gaussian does when some start states in the tails of p(x_0) fail. Returns means (K, d)
-    and covariances (K, d, d); ``indices=()`` gives the single Gaussian.
+    Along each entry i in ``indices``, K = ``components`` components: with a_i = cov[:, i] /
+    sqrt(2 cov[i, i]) and the multipliers m_k = (2k - K + 1) sqrt(6 / (K (K + 1))), k = 0..K-1
+    (+-1 for K = 2), the K^k components are N(mean + sum_i m_{k_i} a_i, cov - g sum_i a_i a_i^T)
+    with g = 2 (K - 1) / K, for every choice of one k_i per entry. The multipliers are centred
+    and their mean square is g, so the mixture's mean and covariance are again those of
+    N(mean, cov); each component has 1/K of the entry's variance, spaced evenly. Used to estimate
+    V(x_0) = E_{x_0}[V] (3.25) more finely than one Gaussian does when some start states in the
+    tails of p(x_0) fail, or when the policy acts differently across a wide p(x_0). Returns means
+    (K^k, d) and covariances (K^k, d, d); ``indices=()`` gives the single Gaussian.
     """
+    if components < 2:
+        raise ValueError(f"a split needs at least 2 components per entry, got {components}")
     mean = np.asarray(mean, dtype=np.float64)
     cov = np.asarray(cov, dtype=np.float64)
-    offsets = [cov[:, i] / np.sqrt(2.0 * cov[i, i]) for i in indices]
     if any(cov[i, i] <= 0.0 for i in indices):
         raise ValueError("cannot split p(x_0) along an entry without variance")
-    shrunk = cov - sum((np.outer(a, a) for a in offsets), np.zeros_like(cov))
+    offsets = [cov[:, i] / np.sqrt(2.0 * cov[i, i]) for i in indices]
+    shrink = 2.0 * (components - 1) / components  # 1.0 exactly for K = 2
+    shrunk = cov - shrink * sum((np.outer(a, a) for a in offsets), np.zeros_like(cov))
     if np.linalg.eigvalsh(0.5 * (shrunk + shrunk.T)).min() < -1e-12 * np.abs(cov).max():
         raise ValueError("the split entries are too strongly correlated to split independently")
-    signs = np.array(list(itertools.product([-1.0, 1.0], repeat=len(indices))))
-    shift = signs @ np.asarray(offsets).reshape(len(indices), mean.shape[0])
+    spacing = np.sqrt(6.0 / (components * (components + 1)))  # 1.0 exactly for K = 2
+    multipliers = [(2.0 * k - components + 1.0) * spacing for k in range(components)]
+    choices = np.array(list(itertools.product(multipliers, repeat=len(indices))))
+    shift = choices @ np.asarray(offsets).reshape(len(indices), mean.shape[0])
     means = mean[None, :] + shift.reshape(-1, mean.shape[0])
     covs = np.broadcast_to(shrunk, (means.shape[0], *cov.shape)).copy()
     return means, covs

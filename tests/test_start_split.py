@@ -310,3 +310,59 @@ def test_a_widened_policy_that_loses_the_success_is_dropped(tmp_path: Path, monk
     assert "search 0: the widened-start policy predicts A_T" in log and "dropped" in log
     assert "search 1: the widened-start policy predicts A_T" in log and "kept" in log
     run.close()
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 10_000),
+    components=st.integers(2, 9),
+    split=st.lists(st.integers(0, 3), min_size=1, max_size=2, unique=True),
+)
+def test_k_components_keep_the_mean_and_covariance(seed: int, components: int, split) -> None:
+    """optimizer.start_split_components: K evenly spaced components per entry, each with 1/K of
+    its variance along a lone split entry, the mixture's first two moments those of N(m, S)."""
+    rng = np.random.default_rng(seed)
+    factor = rng.normal(size=(4, 4))
+    cov = factor @ factor.T + 0.1 * np.eye(4)
+    try:
+        means, covs = split_gaussian(M0, cov, tuple(split), components)
+    except ValueError:
+        return  # entries too strongly correlated (checked for K = 2 above)
+    assert means.shape == (components ** len(split), 4)
+    np.testing.assert_allclose(means.mean(axis=0), M0, atol=1e-12)
+    mixture_cov = covs.mean(axis=0) + (means - M0).T @ (means - M0) / len(means)
+    np.testing.assert_allclose(mixture_cov, cov, atol=1e-11)
+    if len(split) == 1:
+        i = split[0]
+        np.testing.assert_allclose(covs[0][i, i], cov[i, i] / components, rtol=1e-12)
+        steps = np.diff(np.sort(means[:, i]))
+        np.testing.assert_allclose(steps, steps[0], rtol=1e-9)  # evenly spaced
+
+
+def test_two_components_are_the_split_of_before() -> None:
+    """K = 2 reproduces the original two-component split bit for bit (runs stay identical)."""
+    cov = np.array(
+        [[0.5, 0.1, 0.0, 0.0], [0.1, 0.2, 0.0, 0.0], [0, 0, 0.3, 0.05], [0, 0, 0.05, 0.1]]
+    )
+    means, covs = split_gaussian(M0, cov, (0, 3))
+    offsets = [cov[:, i] / np.sqrt(2.0 * cov[i, i]) for i in (0, 3)]
+    signs = np.array([[-1.0, -1.0], [-1.0, 1.0], [1.0, -1.0], [1.0, 1.0]])
+    np.testing.assert_array_equal(means, M0[None] + signs @ np.asarray(offsets))
+    np.testing.assert_array_equal(covs[0], cov - sum(np.outer(a, a) for a in offsets))
+
+
+def test_too_many_components_is_one_line(tmp_path: Path) -> None:
+    from pilco_cli.errors import PilcoUserError
+
+    data = yaml_task_with_split(["x", "theta"], 9)
+    with pytest.raises(PilcoUserError, match="81 components, more than 64"):
+        task_from_data(data, "task.yaml")
+
+
+def yaml_task_with_split(split: list[str], components: int) -> dict:
+    import yaml
+
+    data = yaml.safe_load((ROOT / "tasks" / "cartpole.yaml").read_text())
+    data["optimizer"] = {**data["optimizer"], "start_split": split}
+    data["optimizer"]["start_split_components"] = components
+    return data

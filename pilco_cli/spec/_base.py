@@ -31,6 +31,7 @@ IterationCount = Annotated[int, Strict(), Field(ge=1, le=limits.MAX_ITERATIONS)]
 OptionalIterationCount = Annotated[int, Strict(), Field(ge=0, le=limits.MAX_ITERATIONS)]
 RestartCount = Annotated[int, Strict(), Field(ge=0, le=limits.MAX_RESTARTS)]
 GrowthFactor = Annotated[float, Strict(), Field(ge=1.0, le=limits.MAX_GROWTH)]
+SplitComponentCount = Annotated[int, Strict(), Field(ge=2, le=limits.MAX_START_COMPONENTS)]
 
 
 class SpecModel(BaseModel):

@@ -30,6 +30,7 @@ MAX_TEST_ROLLOUTS = 10_000
 MAX_TEST_SAMPLES = 10_000_000
 MAX_ITERATIONS = 100_000
 MAX_RESTARTS = 100
+MAX_START_COMPONENTS = 64  # optimizer.start_split: components in all (K^k)
 MAX_CPUS_PER_RUN = 1_024  # pilco sweep --cpus-per-run
 MAX_GROWTH = 10.0
 
@@ -138,6 +139,12 @@ LIMITS = (
         "`optimizer.policy_restarts`",
         f"{MAX_RESTARTS:,}",
         "the restart policies of a search are drawn and held at once.",
+    ),
+    Limit(
+        "`optimizer.start_split_components` to the power of the entries of `optimizer.start_split`",
+        f"{MAX_START_COMPONENTS:,}",
+        "every objective evaluation propagates each component: 64 components cost 64 "
+        "evaluations' time.",
     ),
 )
 

@@ -26,6 +26,7 @@ from pilco_cli.spec._base import (
     PositiveNumber,
     RestartCount,
     SpecModel,
+    SplitComponentCount,
     TestRolloutCount,
     Text,
     TrialCount,
@@ -430,6 +431,15 @@ class OptimizerSpec(SpecModel):
         "mean +- sigma/sqrt(2) with that entry's variance halved (2^k for k entries), each "
         "propagated by moment matching, objective (3.25) averaged; evaluated in two threads. "
         "Empty: the report's single Gaussian.",
+    )
+    start_split_components: SplitComponentCount = spec_field(
+        2,
+        description="Components K per entry of start_split: K equal-weight components along "
+        "the entry, evenly spaced, each with 1/K of its variance, the mixture's mean and "
+        "covariance those of p(x_0) (K^k in all for k entries). 2 gives the components of "
+        "start_split's description; more represent a wide p(x_0) along which the policy acts "
+        "differently (the position-independent cart-pole's cart position) more finely, at K "
+        "times the cost of an objective evaluation per entry.",
     )
 
 

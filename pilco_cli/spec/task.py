@@ -31,6 +31,7 @@ from pilco_cli.spec.limits import (
     LIMITS_DOC,
     MAX_NAME_BYTES,
     MAX_NAME_CHARACTERS,
+    MAX_START_COMPONENTS,
     MAX_TEST_SAMPLES,
     MAX_TRAINING_POINTS,
     most_test_rollouts,
@@ -309,6 +310,14 @@ class Task(SpecModel):
                 )
         if len(set(split)) != len(split):
             raise FieldError("optimizer.start_split", "lists a state twice", "list each once")
+        components = self.optimizer.start_split_components
+        if components ** len(split) > MAX_START_COMPONENTS:
+            raise FieldError(
+                "optimizer.start_split_components",
+                f"{components} per entry of {len(split)} entries make {components ** len(split)} "
+                f"components, more than {MAX_START_COMPONENTS}",
+                "split fewer entries or use fewer components",
+            )
         added = self.model.added_variance
         if added is not None and len(added) != len(learned):
             raise FieldError(
