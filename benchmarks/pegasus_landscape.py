@@ -41,14 +41,9 @@ def compare_at_search(context, record, warm, *, counts, iterations: int, empiric
     from jax.flatten_util import ravel_pytree
 
     from pilco_cli._jax import jnp
-    from pilco_cli.context import Stream, stream_rng
+    from pilco_cli.learn.loop import search_scenarios
     from pilco_cli.learn.policy_search import search_policy
-    from pilco_cli.pegasus import (
-        Scenarios,
-        draw_scenarios,
-        pegasus_value_and_grad,
-        target_noise_variance,
-    )
+    from pilco_cli.pegasus import Scenarios, pegasus_value_and_grad, target_noise_variance
     from pilco_cli.propagate import objective_value_and_grad
 
     j = int(record.summary.search)
@@ -62,7 +57,7 @@ def compare_at_search(context, record, warm, *, counts, iterations: int, empiric
     warm_flat, unravel = ravel_pytree(warm)
     target_flat = ravel_pytree(record.policy)[0]
 
-    def moment_matched(flat, means=means, covs=covs, dynamics=dynamics, noise_j=noise_j):
+    def moment_matched(flat):
         results = [
             objective_value_and_grad(
                 context.setup,
@@ -75,18 +70,16 @@ def compare_at_search(context, record, warm, *, counts, iterations: int, empiric
                 jnp.asarray(cov),
                 noise_j,
             )
-            for mean, cov in zip(
-                np.atleast_2d(means), covs.reshape(-1, *covs.shape[-2:]), strict=True
-            )
+            for mean, cov in zip(means, covs, strict=True)
         ]
         grad = np.mean([np.asarray(ravel_pytree(g)[0]) for _, g in results], axis=0)
         return float(np.mean([float(v) for v, _ in results])), float(np.linalg.norm(grad))
 
-    def predicted_v(policy, dynamics=dynamics, noise=noise):
+    def predicted_v(policy):
         prediction = context.predict(horizon, policy, dynamics, noise)
         return float(np.sum(prediction.cost_mean))
 
-    def searched(scenarios=None, noise_variance=None, dynamics=dynamics, noise=noise):
+    def searched(scenarios=None, noise_variance=None):
         result = search_policy(
             context.setup,
             horizon,
@@ -112,14 +105,7 @@ def compare_at_search(context, record, warm, *, counts, iterations: int, empiric
     rows = [{"objective": "moment matching", "warm_value": value, "warm_grad_norm": grad_norm}]
     rows[0]["search"] = searched()
     for count in counts:
-        scenarios = draw_scenarios(
-            stream_rng(context.seed, Stream.PEGASUS_SCENARIOS, j),
-            context.initial_mean,
-            context.search_initial_cov(spread),
-            count,
-            horizon,
-            context.setup.state_dim,
-        )
+        scenarios = search_scenarios(context, j, horizon, spread, count)
         fixed = Scenarios(*(jnp.asarray(d, dtype=jnp.float64) for d in scenarios))
         target_noise = target_noise_variance(model)
 
@@ -135,11 +121,11 @@ def compare_at_search(context, record, warm, *, counts, iterations: int, empiric
             )
             return float(v), float(np.linalg.norm(np.asarray(ravel_pytree(g)[0])))
 
-        line = [
-            pegasus(warm_flat + alpha * (target_flat - warm_flat))[0]
-            for alpha in np.linspace(0.0, 1.0, LINE_POINTS)
-        ]
         value, grad_norm = pegasus(warm_flat)
+        line = [value] + [
+            pegasus(warm_flat + alpha * (target_flat - warm_flat))[0]
+            for alpha in np.linspace(0.0, 1.0, LINE_POINTS)[1:]
+        ]
         rows.append(
             {
                 "objective": f"PEGASUS S={count}",

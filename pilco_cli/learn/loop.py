@@ -33,7 +33,7 @@ from pilco_cli.interaction import (
 from pilco_cli.learn.data import training_set
 from pilco_cli.learn.policy_search import SearchResult, search_policy
 from pilco_cli.learn.stopping import holds_policy, prediction_succeeds, stopping_search
-from pilco_cli.pegasus import draw_scenarios, target_noise_variance
+from pilco_cli.pegasus import Scenarios, draw_scenarios, target_noise_variance
 from pilco_cli.propagate import objective_from_prediction
 from pilco_cli.record import (
     OptimizerTrace,
@@ -516,15 +516,24 @@ def _pegasus_inputs(
     propagation = context.task.propagation
     if propagation.method != "pegasus":
         return {}
-    scenarios = draw_scenarios(
+    scenarios = search_scenarios(context, search, horizon, spread, propagation.scenarios)
+    return {"scenarios": scenarios, "noise_variance": target_noise_variance(model)}
+
+
+def search_scenarios(
+    context: LearningContext, search: int, horizon: int, spread: bool, count: int
+) -> Scenarios:
+    """The ``count`` PEGASUS scenarios of search ``search`` (Algorithm 4) over ``horizon`` steps:
+    drawn from p(s_0) (widened by ``optimizer.start_spread`` where ``spread``) with the run's
+    scenario stream of that search, so that a diagnostic draws what the run drew."""
+    return draw_scenarios(
         stream_rng(context.seed, Stream.PEGASUS_SCENARIOS, search),
         context.initial_mean,
         context.search_initial_cov(spread),
-        propagation.scenarios,
+        count,
         horizon,
         context.setup.state_dim,
     )
-    return {"scenarios": scenarios, "noise_variance": target_noise_variance(model)}
 
 
 def _next_stage(context: LearningContext, stage: int, final_cost: float) -> int:
