@@ -427,8 +427,9 @@ class OptimizerSpec(SpecModel):
     start_split: tuple[Text, ...] = spec_field(
         (),
         description="State entries along which the policy search represents p(x_0) by a "
-        "Gaussian mixture with the same mean and covariance: two components per entry, at "
-        "mean +- sigma/sqrt(2) with that entry's variance halved (2^k for k entries), each "
+        "Gaussian mixture with the same mean and covariance: start_split_components per entry "
+        "(two by default: at mean +- sigma/sqrt(2) with that entry's variance halved; 2^k for "
+        "k entries), each "
         "propagated by moment matching, objective (3.25) averaged; evaluated in two threads. "
         "Empty: the report's single Gaussian.",
     )
@@ -436,10 +437,9 @@ class OptimizerSpec(SpecModel):
         2,
         description="Components K per entry of start_split: K equal-weight components along "
         "the entry, evenly spaced, each with 1/K of its variance, the mixture's mean and "
-        "covariance those of p(x_0) (K^k in all for k entries). 2 gives the components of "
-        "start_split's description; more represent a wide p(x_0) along which the policy acts "
-        "differently (the position-independent cart-pole's cart position) more finely, at K "
-        "times the cost of an objective evaluation per entry.",
+        "covariance those of p(x_0) (K^k in all for k entries). More represent a wide p(x_0) "
+        "along which the policy acts differently (the position-independent cart-pole's cart "
+        "position) more finely, at K times the cost of an objective evaluation per entry.",
     )
 
 
