@@ -11,16 +11,7 @@ import sys
 from pathlib import Path
 
 import pytest
-
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _tool():
-    if str(BENCHMARKS) not in sys.path:
-        sys.path.insert(0, str(BENCHMARKS))
-    import bench_learning
-
-    return bench_learning
+from benchmark_script import benchmark_script
 
 
 def _sweep(sweep: Path, states: list[str], data: bytes = b"data") -> Path:
@@ -48,7 +39,7 @@ def _files(directory: Path) -> list[str]:
 def test_an_unfinished_sweep_keeps_its_manifest_only(tmp_path: Path, capsys, unfinished) -> None:
     sweep = _sweep(tmp_path / "scratch", ["complete", unfinished])
     kept = tmp_path / "kept"
-    assert _tool().settle_kept(sweep, kept, keep=True) == sweep
+    assert benchmark_script("bench_learning").settle_kept(sweep, kept, keep=True) == sweep
     assert _files(kept) == ["sweep.json"]
     assert "1 run(s) unfinished; nothing copied" in capsys.readouterr().out
 
@@ -56,12 +47,12 @@ def test_an_unfinished_sweep_keeps_its_manifest_only(tmp_path: Path, capsys, unf
 def test_a_finished_sweep_is_copied_once_without_locks_and_status(tmp_path: Path) -> None:
     sweep = _sweep(tmp_path / "scratch", ["complete", "failed"])
     kept = tmp_path / "kept"
-    assert _tool().settle_kept(sweep, kept, keep=True) == kept
+    assert benchmark_script("bench_learning").settle_kept(sweep, kept, keep=True) == kept
     assert _files(kept) == ["base/seed-0/run.h5", "base/seed-1/run.h5", "sweep.json"]
 
 
 def test_a_saved_state_stays_until_the_sweep_has_finished(tmp_path: Path, capsys) -> None:
-    tool = _tool()
+    tool = benchmark_script("bench_learning")
     kept = _sweep(tmp_path / "kept", ["complete", "interrupted"], data=b"saved")
     for path in kept.rglob("*.lock"):
         path.unlink()
@@ -79,7 +70,7 @@ def test_a_saved_state_stays_until_the_sweep_has_finished(tmp_path: Path, capsys
 def test_a_stopped_sweep_is_saved_as_it_is(tmp_path: Path, capsys) -> None:
     sweep = _sweep(tmp_path / "scratch", ["complete", "interrupted", "pending"])
     kept = tmp_path / "kept"
-    tool = _tool()
+    tool = benchmark_script("bench_learning")
     assert not tool.holds_runs(kept)
     tool.save_progress(sweep, kept)
     assert _files(kept) == [f"base/seed-{seed}/run.h5" for seed in range(3)] + ["sweep.json"]
@@ -90,7 +81,7 @@ def test_a_stopped_sweep_is_saved_as_it_is(tmp_path: Path, capsys) -> None:
 def test_a_sweep_being_written_is_not_saved(tmp_path: Path) -> None:
     sweep = _sweep(tmp_path / "scratch", ["complete", "running"])
     kept = tmp_path / "kept"
-    tool = _tool()
+    tool = benchmark_script("bench_learning")
     with open(sweep / "base" / "seed-1" / "run.lock", "a+") as lock:
         fcntl.flock(lock.fileno(), fcntl.LOCK_EX | fcntl.LOCK_NB)  # a live writer's lock
         with pytest.raises(SystemExit, match="base/seed-1 still running"):
@@ -108,11 +99,11 @@ def test_a_manifest_alone_holds_no_runs(tmp_path: Path) -> None:
     (kept / "sweep.json").write_text(
         json.dumps({"runs": [{"variant": "base", "seed": 0, "directory": "base/seed-0"}]})
     )
-    assert not _tool().holds_runs(kept)
+    assert not benchmark_script("bench_learning").holds_runs(kept)
 
 
 def test_a_fresh_checkout_resumes_from_the_saved_state(tmp_path: Path, monkeypatch) -> None:
-    tool = _tool()
+    tool = benchmark_script("bench_learning")
     results, sweeps = tmp_path / "results", tmp_path / "scratch"
     kept = _sweep(results / "name" / "sweep", ["complete", "interrupted"], data=b"saved")
     monkeypatch.setattr(tool, "RESULTS", results)

@@ -9,6 +9,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from benchmark_script import benchmark_script
 from test_learn import _cheap_task
 
 from pilco_cli.cli import main
@@ -190,10 +191,8 @@ def test_the_benchmark_tests_each_run_of_a_sweep_from_a_stage(
 ) -> None:
     """benchmarks/evaluate_start.py: one row per complete run, the CLI's own numbers."""
     import shutil
-    import sys
 
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import evaluate_start
+    evaluate_start = benchmark_script("evaluate_start")
 
     _, run_path = staged
     sweep = tmp_path / "sweep"

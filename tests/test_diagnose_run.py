@@ -10,23 +10,13 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from benchmark_script import benchmark_script
 
 from pilco_cli.store import RunDirectory
 
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _tool():
-    """The diagnose_run module of benchmarks/ (not a package)."""
-    if str(BENCHMARKS) not in sys.path:
-        sys.path.insert(0, str(BENCHMARKS))
-    import diagnose_run
-
-    return diagnose_run
-
 
 def test_gaussian_kl_matches_closed_forms() -> None:
-    gaussian_kl = _tool().gaussian_kl
+    gaussian_kl = benchmark_script("diagnose_run").gaussian_kl
     rng = np.random.default_rng(3)
     root = rng.normal(size=(3, 3))
     cov = root @ root.T + np.eye(3)
@@ -45,7 +35,7 @@ def test_one_row_per_search_with_its_own_prediction(
     run_dir = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
     arguments = ["--rollouts", "20", "--restarts", "1", "--iterations", "2", "--rich-data", "10"]
     monkeypatch.setattr(sys, "argv", ["diagnose_run.py", str(run_dir), *arguments, "--json"])
-    _tool().main()
+    benchmark_script("diagnose_run").main()
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     with RunDirectory.open(run_dir) as run:
         summaries = run.search_summaries()
@@ -71,7 +61,7 @@ def test_the_warm_replay_with_the_tasks_own_b_is_the_stored_search(
         b = float(run_context(run).task.cost.exploration)
     arguments = ["--rollouts", "5", "--warm-exploration", str(b), "--json"]
     monkeypatch.setattr(sys, "argv", ["diagnose_run.py", str(run_dir), *arguments])
-    _tool().main()
+    benchmark_script("diagnose_run").main()
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert "warm_objective" not in rows[0]  # search 0 has no earlier policy
     replayed = [(row, s) for row, s in zip(rows[1:], summaries[1:], strict=True) if s.winner == 0]
@@ -89,7 +79,7 @@ def test_a_run_as_its_own_donor_predicts_no_worse_than_each_search(
     run_dir = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
     arguments = ["--rollouts", "5", "--donor", str(run_dir), "--json"]
     monkeypatch.setattr(sys, "argv", ["diagnose_run.py", str(run_dir), *arguments])
-    _tool().main()
+    benchmark_script("diagnose_run").main()
     rows = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     assert rows
     for row in rows:

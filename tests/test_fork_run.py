@@ -4,23 +4,13 @@ chosen search under the changed task, and resuming it redoes the later searches 
 from __future__ import annotations
 
 import shutil
-import sys
 from pathlib import Path
 
 import numpy as np
 import pytest
+from benchmark_script import benchmark_script
 
 from pilco_cli.store import RunDirectory
-
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _tool():
-    if str(BENCHMARKS) not in sys.path:
-        sys.path.insert(0, str(BENCHMARKS))
-    import fork_run
-
-    return fork_run
 
 
 def test_a_fork_resumes_after_its_search_with_the_changed_setting(
@@ -30,7 +20,9 @@ def test_a_fork_resumes_after_its_search_with_the_changed_setting(
     from pilco_cli.spec import parse_task
 
     source = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
-    out = _tool().fork_run(source, 0, tmp_path / "fork", {"optimizer.policy_iterations": 3})
+    out = benchmark_script("fork_run").fork_run(
+        source, 0, tmp_path / "fork", {"optimizer.policy_iterations": 3}
+    )
     with RunDirectory.open(source) as run:
         original_rollouts, original_searches = run.rollouts(), run.searches()
         seed = run.attributes()["seed"]
@@ -61,10 +53,10 @@ def test_a_fork_goes_on_at_the_changed_horizon(cheap_trained_run, tmp_path: Path
         chosen = int(run.searches()[0].summary.next_horizon)
     longer = round((chosen + 3) * dt, 6)
     settings = {"horizon.initial": longer, "horizon.max": longer}
-    out = _tool().fork_run(source, 0, tmp_path / "fork", settings)
+    out = benchmark_script("fork_run").fork_run(source, 0, tmp_path / "fork", settings)
     with RunDirectory.open(out) as fork:
         assert int(fork.searches()[0].summary.next_horizon) == chosen + 3
-    unchanged = _tool().fork_run(source, 0, tmp_path / "same", {})
+    unchanged = benchmark_script("fork_run").fork_run(source, 0, tmp_path / "same", {})
     with RunDirectory.open(unchanged) as fork:
         assert int(fork.searches()[0].summary.next_horizon) == chosen
 
@@ -74,5 +66,5 @@ def test_forking_after_a_search_the_run_lacks_is_refused(cheap_trained_run, tmp_
 
     source = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
     with pytest.raises(PilcoUserError, match="stores searches"):
-        _tool().fork_run(source, 99, tmp_path / "fork", {})
+        benchmark_script("fork_run").fork_run(source, 99, tmp_path / "fork", {})
     assert not (tmp_path / "fork").exists()

@@ -9,18 +9,9 @@ import sys
 from pathlib import Path
 
 import pytest
+from benchmark_script import benchmark_script
 
 from pilco_cli.store import RunDirectory
-
-BENCHMARKS = Path(__file__).resolve().parents[1] / "benchmarks"
-
-
-def _tool():
-    if str(BENCHMARKS) not in sys.path:
-        sys.path.insert(0, str(BENCHMARKS))
-    import pegasus_landscape
-
-    return pegasus_landscape
 
 
 def test_both_searches_from_the_warm_start_of_every_later_search(
@@ -29,7 +20,7 @@ def test_both_searches_from_the_warm_start_of_every_later_search(
     run_dir = Path(shutil.copytree(cheap_trained_run[1], tmp_path / "run"))
     arguments = ["--scenarios", "3", "--iterations", "2", "--rollouts", "4", "--json"]
     monkeypatch.setattr(sys, "argv", ["pegasus_landscape.py", str(run_dir), *arguments])
-    _tool().main()
+    benchmark_script("pegasus_landscape").main()
     reports = [json.loads(line) for line in capsys.readouterr().out.splitlines()]
     with RunDirectory.open(run_dir) as run:
         searches = [int(s.search) for s in run.search_summaries()]
@@ -52,5 +43,5 @@ def test_a_search_without_predecessor_is_refused(cheap_trained_run, monkeypatch)
         sys, "argv", ["pegasus_landscape.py", str(cheap_trained_run[1]), "--searches", "0"]
     )
     with pytest.raises(SystemExit) as raised:
-        _tool().main()
+        benchmark_script("pegasus_landscape").main()
     assert raised.value.code == 2

@@ -11,6 +11,7 @@ from pathlib import Path
 
 import numpy as np
 import pytest
+from benchmark_script import benchmark_script
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -111,10 +112,7 @@ def test_any_change_text_parses_to_finite_numbers_or_is_refused(texts) -> None:
 
 def test_the_robustness_benchmark_tabulates_each_scaled_parameter(evaluated, capsys) -> None:
     """benchmarks/robustness.py: the own system's column is the plain evaluation's success."""
-    import sys
-
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import robustness
+    robustness = benchmark_script("robustness")
 
     plain = _evaluated(evaluated, capsys)
     row = robustness.robustness(evaluated, [("m2", [0.9, 1.1])], rollouts=20, stopping=None)

@@ -16,6 +16,7 @@ import math
 from pathlib import Path
 
 import pytest
+from benchmark_script import benchmark_script
 from test_learn import _cheap_task
 
 from pilco_cli.cli import EXIT_BAD_INPUT, main
@@ -158,10 +159,8 @@ def test_the_offline_tool_reads_the_stop_and_its_success_off_a_finished_run(
     """benchmarks/stopping_offline.py on the stopped run, evaluated with its learning curve: the
     rule with k = 2 stops where the run stopped; k = 3 never does, and reports the whole run."""
     import shutil
-    import sys
 
-    sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "benchmarks"))
-    from stopping_offline import stop_figures
+    stop_figures = benchmark_script("stopping_offline").stop_figures
 
     run_dir = Path(shutil.copytree(stopped[0], tmp_path / "run"))
     assert main(["evaluate", str(run_dir), "--all-searches", "--rollouts", "6"]) == 0

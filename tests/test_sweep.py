@@ -22,6 +22,7 @@ from pathlib import Path
 import numpy as np
 import pytest
 import yaml
+from benchmark_script import benchmark_script
 from hypothesis import given
 from hypothesis import strategies as st
 
@@ -221,8 +222,7 @@ def test_equal_budget_reads_each_runs_curve_at_its_training_times(
     from pilco_cli.sweep.summary import training_seconds
 
     base, _, _ = swept
-    sys.path.insert(0, str(ROOT / "benchmarks"))
-    import equal_budget
+    equal_budget = benchmark_script("equal_budget")
 
     monkeypatch.setattr(
         sys, "argv", ["equal_budget.py", str(base / "sweep"), "--budget", "1e9", "0", "--json"]
